@@ -1,0 +1,1 @@
+"""agent_node process: see the package modules."""

@@ -1,0 +1,73 @@
+"""One agent in one trial: κ, its learner and the transition it is waiting to learn from."""
+
+from __future__ import annotations
+
+from collections.abc import Hashable, Mapping, Sequence
+
+from moomdp.config import RunConfig
+from moomdp.dooq import DOOQ
+from moomdp.formalism import abstract_state
+from moomdp.protocol import NO_ACTION, RUNNING, TERMINAL
+from moomdp.seeding import generator
+
+KEY_CLASSES = ("miner", "gold")
+ABSTRACTED = {
+    "dooq": frozenset({"miner", "gold"}),  # other miners and gold lose their ids
+    "dql": frozenset(),  # the full concrete state
+}
+
+
+class LearningAgent:
+    """Miner ``index`` of one trial, following Algorithm 1 step by step.
+
+    Each :meth:`observe` gets s_k with r_{k-1}: it learns from
+    (s̃_{k-1}, a_{k-1}, r_{k-1}, s̃_k) in learning episodes, then picks a_k.
+    """
+
+    def __init__(self, config: RunConfig, agent_id: str, trial: int) -> None:
+        self.index = config.agent_ids.index(agent_id)
+        self.abstracted = ABSTRACTED[config.algorithm]
+        self.learner = DOOQ(
+            config.spec.n_actions,
+            generator(config.seed, trial, agent_id),
+            gamma=config.gamma,
+            epsilon=config.epsilon,
+        )
+        self.episode = -1
+        self.step = -1
+        self.prev: tuple[Hashable, int] | None = None
+
+    def expects(self, episode: int, step: int) -> bool:
+        """Whether (episode, step) is the next observation: the step after the last
+        one, or the first step of a later episode."""
+        if step == 0:
+            return episode > self.episode
+        return episode == self.episode and step == self.step + 1
+
+    def key(self, state: Mapping[str, Sequence[Sequence[int]]]) -> Hashable:
+        return abstract_state(state, "miner", self.index, KEY_CLASSES, self.abstracted)
+
+    def observe(
+        self,
+        episode: int,
+        step: int,
+        evaluation: bool,
+        reward: float,
+        done: int,
+        state: Mapping[str, Sequence[Sequence[int]]],
+    ) -> int:
+        """Learn from the last transition and return this step's action (or
+        ``NO_ACTION`` once the episode is over)."""
+        key = self.key(state)
+        if step == 0:
+            self.prev = None
+        self.episode, self.step = episode, step
+        if self.prev is not None and not evaluation:
+            prev_key, prev_action = self.prev
+            self.learner.update(prev_key, prev_action, reward, None if done == TERMINAL else key)
+        if done != RUNNING:
+            self.prev = None
+            return NO_ACTION
+        action = self.learner.act(key, explore=not evaluation)
+        self.prev = (key, action)
+        return action

@@ -1,0 +1,254 @@
+"""The ``moomdp`` command: a whole run, each component alone, a live view, plots."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from moomdp.config import ALGORITHMS, ConfigError, RunConfig
+from moomdp.goldmine import PRESETS
+
+EXPERIMENT_FLAGS = {
+    # flag: (RunConfig field, type, help)
+    "--run-id": ("run_id", str, "names the run's keys moomdp/<run-id>/**"),
+    "--algorithm": ("algorithm", str, f"learner: {', '.join(ALGORITHMS)}"),
+    "--trials": ("trials", int, "independent trials"),
+    "--episodes": ("episodes", int, "learning episodes per trial"),
+    "--eval-every": ("eval_every", int, "a greedy evaluation episode after every N learning episodes"),
+    "--eval-cap": ("eval_cap", int, "step cap of an evaluation episode"),
+    "--seed": ("seed", int, "run seed"),
+    "--preset": ("preset", str, f"Goldmine map: {', '.join(PRESETS)}"),
+    "--parallel-trials": ("parallel_trials", int, "trials stepped together (0: all); results do not change"),
+    "--time-limit": ("time_limit", float, "seconds per trial before it stops early (0: none)"),
+}
+CHOICES = {"--algorithm": ALGORITHMS, "--preset": PRESETS}
+DEFAULT_OUT = "moomdp-out"
+
+
+def _add_experiment(p: argparse.ArgumentParser) -> None:
+    defaults = RunConfig()
+    for flag, (name, typ, help_) in EXPERIMENT_FLAGS.items():
+        p.add_argument(
+            flag,
+            dest=name,
+            type=typ,
+            choices=CHOICES.get(flag),
+            default=getattr(defaults, name),
+            help=f"{help_} (default: %(default)s)",
+        )
+    p.add_argument(
+        "--out", type=Path, default=Path(DEFAULT_OUT), help="output directory (default: %(default)s)"
+    )
+
+
+def _add_bus(p: argparse.ArgumentParser, run_id: bool = True) -> None:
+    if run_id:
+        p.add_argument("--run-id", default=RunConfig.run_id, help="the run to join (default: %(default)s)")
+    p.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="Zenoh endpoint to connect to (default: tcp/127.0.0.1:7447)",
+    )
+    p.add_argument(
+        "--listen", action="append", default=[], metavar="ENDPOINT", help="Zenoh endpoint to listen on"
+    )
+    p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 config (TLS, auth, a remote router)")
+
+
+def _add_timeout(p: argparse.ArgumentParser, default: float) -> None:
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=default,
+        help="seconds to wait for a peer before giving up (default: %(default)s)",
+    )
+
+
+def parser() -> argparse.ArgumentParser:
+    top = argparse.ArgumentParser(prog="moomdp", description=__doc__)
+    top.add_argument("-v", "--verbose", action="store_true", help="log what each component does")
+    sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = sub.add_parser("run", help="a whole run: router, env server, agents and orchestrator")
+    _add_experiment(run)
+    run.add_argument("--loopback", action="store_true", help="all components in this process, no network")
+    _add_timeout(run, 60.0)
+
+    router = sub.add_parser("router", help="a Zenoh router for the components to meet at")
+    _add_bus(router, run_id=False)
+
+    env = sub.add_parser("env-server", help="the environment server")
+    _add_bus(env)
+    _add_timeout(env, 60.0)
+
+    agent = sub.add_parser("agent", help="one agent node")
+    agent.add_argument("--agent", required=True, help="agent id: miner-0 ... miner-{m-1}")
+    _add_bus(agent)
+    _add_timeout(agent, 60.0)
+
+    orch = sub.add_parser("orchestrator", help="the orchestrator, which holds the run configuration")
+    _add_experiment(orch)
+    _add_bus(orch, run_id=False)
+    _add_timeout(orch, 60.0)
+
+    watch = sub.add_parser("watch", help="show a live run in the terminal")
+    _add_bus(watch)
+    watch.add_argument("--trial", type=int, default=0, help="trial to show (default: %(default)s)")
+
+    plot = sub.add_parser("plot", help="Figures 2 and 3 from a results.csv")
+    plot.add_argument("results", type=Path)
+    plot.add_argument("--reference", action="store_true", help="overlay the original BRACIS 2016 curves")
+    plot.add_argument("-o", "--output", type=Path, default=Path("learning_curves.png"))
+    return top
+
+
+def _config(args: argparse.Namespace) -> RunConfig:
+    return RunConfig(**{name: getattr(args, name) for name, *_ in EXPERIMENT_FLAGS.values()})
+
+
+def _experiment_args(config: RunConfig) -> list[str]:
+    args = []
+    for flag, (name, *_) in EXPERIMENT_FLAGS.items():
+        args += [flag, str(getattr(config, name))]
+    return args
+
+
+def _open_bus(args: argparse.Namespace, mode: str = "client"):
+    from moomdp.zenoh_bus import DEFAULT_ENDPOINT, ZenohBus, zenoh_config
+
+    connect = args.connect or ([] if args.zenoh_config or mode == "router" else [DEFAULT_ENDPOINT])
+    listen = args.listen or ([DEFAULT_ENDPOINT] if mode == "router" and not args.zenoh_config else [])
+    return lambda: ZenohBus(zenoh_config(mode, connect, listen, args.zenoh_config))
+
+
+def _report(rows, config: RunConfig, out: Path) -> None:
+    from moomdp.results import curves
+
+    last = {
+        m: curves(rows, m)[config.algorithm][-1] for m in ("discounted_return", "steps", "qtable_entries")
+    }
+    ep = last["steps"][0]
+    print(
+        f"{config.algorithm} after {ep} episodes, {last['steps'][3]} trials (mean ± 95% CI): "
+        f"discounted return {last['discounted_return'][1]:.1f} ± {last['discounted_return'][2]:.1f}, "
+        f"steps {last['steps'][1]:.1f} ± {last['steps'][2]:.1f}, "
+        f"Q-table entries {last['qtable_entries'][1]:.0f}"
+    )
+    print(f"wrote {out}/results.csv, {out}/config.json, {out}/learning_curves.png")
+
+
+def _progress(config: RunConfig):
+    from tqdm import tqdm
+
+    from moomdp.schedule import trial_schedule
+
+    total = config.trials * len(trial_schedule(config))
+    return tqdm(total=total, unit="ep", desc=f"{config.algorithm} {config.trials} trials", smoothing=0.05)
+
+
+def _cmd_run(args: argparse.Namespace) -> None:
+    config = _config(args)
+    if args.loopback:
+        from moomdp.launch import run_loopback
+        from orchestrator.orchestrator import write_outputs
+
+        with _progress(config) as bar:
+            rows = run_loopback(config, args.timeout, bar)
+        write_outputs(args.out, config, rows)
+    else:
+        from moomdp.launch import run_processes
+        from moomdp.results import read_results
+
+        run_processes(config, args.out, args.timeout, _experiment_args(config))
+        rows = read_results(args.out / "results.csv")
+    _report(rows, config, args.out)
+
+
+def _cmd_orchestrator(args: argparse.Namespace) -> None:
+    from moomdp.launch import run_on_zenoh
+    from orchestrator.orchestrator import Orchestrator, write_outputs
+
+    config = _config(args)
+    with _progress(config) as bar:
+        orch = run_on_zenoh(lambda bus: Orchestrator(bus, config, args.timeout, bar), _open_bus(args))
+    write_outputs(args.out, config, orch.rows)
+
+
+def _cmd_env(args: argparse.Namespace) -> None:
+    from env_server.server import EnvServer
+    from moomdp.launch import run_on_zenoh
+
+    run_on_zenoh(lambda bus: EnvServer(bus, args.run_id, args.timeout), _open_bus(args))
+
+
+def _cmd_agent(args: argparse.Namespace) -> None:
+    from agent_node.node import AgentNode
+    from moomdp.launch import run_on_zenoh
+
+    run_on_zenoh(lambda bus: AgentNode(bus, args.run_id, args.agent, args.timeout), _open_bus(args))
+
+
+def _cmd_router(args: argparse.Namespace) -> None:
+    import signal
+    import threading
+
+    bus = _open_bus(args, mode="router")()
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        stop.wait()
+    finally:
+        bus.close()
+
+
+def _cmd_watch(args: argparse.Namespace) -> None:
+    from moomdp.watch import watch
+
+    watch(_open_bus(args), args.run_id, args.trial)
+
+
+def _cmd_plot(args: argparse.Namespace) -> None:
+    from moomdp.plotting import plot_curves
+    from moomdp.results import read_results
+
+    try:
+        rows = read_results(args.results)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    plot_curves(rows, args.output, reference=args.reference)
+    print(f"wrote {args.output}")
+
+
+COMMANDS = {
+    "run": _cmd_run,
+    "router": _cmd_router,
+    "env-server": _cmd_env,
+    "agent": _cmd_agent,
+    "orchestrator": _cmd_orchestrator,
+    "watch": _cmd_watch,
+    "plot": _cmd_plot,
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; a user's mistake or a failed peer ends with one line on stderr."""
+    from moomdp.component import RunError
+    from moomdp.zenoh_bus import BusError
+
+    args = parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s"
+    )
+    try:
+        COMMANDS[args.command](args)
+    except (ConfigError, RunError, BusError, OSError) as exc:
+        print(f"moomdp {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"moomdp {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return 0

@@ -1,0 +1,99 @@
+"""The run configuration: what the orchestrator announces and every component obeys."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+from moomdp.goldmine import PRESETS, GoldmineSpec
+
+ALGORITHMS = ("dooq", "dql")
+RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+
+
+class ConfigError(ValueError):
+    """A configuration a user gave that cannot run; the message says why."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One experiment: an algorithm on Goldmine, for some trials and episodes."""
+
+    run_id: str = "goldmine"
+    """Names the run's key space ``moomdp/<run_id>/**``; must match on every component."""
+    algorithm: str = "dooq"
+    """Learner: ``dooq`` (abstract states) or ``dql`` (full concrete state)."""
+    trials: int = 5
+    """Independent trials; trial i has its own base state and generators."""
+    episodes: int = 1000
+    """Learning episodes per trial."""
+    eval_every: int = 100
+    """A greedy evaluation episode after every this many learning episodes."""
+    eval_cap: int = 500
+    """Step cap of an evaluation episode (learning episodes have none)."""
+    seed: int = 0
+    """Run seed; every generator derives from (seed, trial, component)."""
+    preset: str = "paper"
+    """Goldmine map: ``paper`` (4 inner walls, 5 actions) or ``bracis2016``."""
+    parallel_trials: int = 0
+    """Trials stepped together in one message (0: all); never changes the results."""
+    time_limit: float = 0.0
+    """Wall-clock seconds per trial before it stops early (0: none; not deterministic)."""
+    gamma: float = 0.9
+    """Discount factor."""
+    epsilon: float = 0.1
+    """Exploration rate of learning episodes."""
+
+    def __post_init__(self) -> None:
+        checks = [
+            (RUN_ID.match(self.run_id) is not None, "run id must be 1-64 of A-Z a-z 0-9 _ -"),
+            (self.algorithm in ALGORITHMS, f"algorithm must be one of {', '.join(ALGORITHMS)}"),
+            (self.preset in PRESETS, f"preset must be one of {', '.join(PRESETS)}"),
+            (self.trials >= 1, "trials must be at least 1"),
+            (self.episodes >= 1, "episodes must be at least 1"),
+            (self.eval_every >= 1, "eval-every must be at least 1"),
+            (self.eval_cap >= 1, "eval-cap must be at least 1"),
+            (self.seed >= 0, "seed must be non-negative"),
+            (self.parallel_trials >= 0, "parallel-trials must be non-negative"),
+            (self.time_limit >= 0, "time-limit must be non-negative"),
+            (0 < self.gamma <= 1, "gamma must be in (0, 1]"),
+            (0 <= self.epsilon <= 1, "epsilon must be in [0, 1]"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ConfigError(message)
+
+    @cached_property
+    def spec(self) -> GoldmineSpec:
+        return dataclasses.replace(GoldmineSpec.preset(self.preset), gamma=self.gamma)
+
+    @property
+    def batch(self) -> int:
+        """Trials in flight at once."""
+        return min(self.trials, self.parallel_trials or self.trials)
+
+    @cached_property
+    def agent_ids(self) -> tuple[str, ...]:
+        """The agent nodes this run needs, one per miner."""
+        return tuple(f"miner-{i}" for i in range(self.spec.miners))
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Any) -> RunConfig:
+        """Strict inverse of :meth:`to_dict`: unknown or mistyped fields are errors."""
+        if not isinstance(data, dict):
+            raise ConfigError("run configuration is not a map")
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = set(data) - set(fields)
+        if unknown:
+            raise ConfigError(f"unknown configuration fields: {', '.join(sorted(map(str, unknown)))}")
+        for name, value in data.items():
+            want = {"str": str, "int": int, "float": (int, float)}[fields[name].type]
+            if not isinstance(value, want) or isinstance(value, bool):
+                raise ConfigError(f"configuration field {name} has the wrong type")
+        return cls(**data)

@@ -1,0 +1,54 @@
+"""One trial's environment: its base state, its generator and the episode in progress."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from moomdp.goldmine import Goldmine
+from moomdp.protocol import RUNNING, TERMINAL, TRUNCATED
+from moomdp.seeding import generator
+
+
+class TrialEnvironment:
+    """Runs the episodes of trial ``trial`` in the order the orchestrator asks for them.
+
+    The generator ``(seed, trial, "env")`` draws the base state first, then one
+    permutation per episode, so the states depend only on the episode sequence.
+    """
+
+    def __init__(self, domain: Goldmine, seed: int, trial: int) -> None:
+        self.domain = domain
+        self.trial = trial
+        self.rng = generator(seed, trial, "env")
+        self.base = domain.base_state(self.rng)
+        self.episode = -1
+        self.evaluation = False
+        self.cap = 0
+        self.state = {name: [list(o) for o in objs] for name, objs in self.base.items()}
+        self.step = 0
+        self.reward = 0.0
+        self.ret = 0.0
+        self.discounted = 0.0
+        self.done = TERMINAL
+
+    def start(self, episode: int, evaluation: bool, cap: int) -> None:
+        """Begin episode ``episode`` (0 means no step cap)."""
+        if episode != self.episode + 1 or self.done == RUNNING:
+            raise ValueError(f"trial {self.trial}: episode {episode} does not follow {self.episode}")
+        self.episode, self.evaluation, self.cap = episode, evaluation, cap
+        self.state = self.domain.episode_start(self.base, self.rng)
+        self.step = 0
+        self.reward = self.ret = self.discounted = 0.0
+        self.done = RUNNING
+
+    def act(self, joint_action: Sequence[int]) -> None:
+        """Apply one joint action (in agent order)."""
+        reward, _ = self.domain.step(self.state, joint_action)
+        self.discounted += self.domain.spec.gamma**self.step * reward
+        self.ret += reward
+        self.reward = reward
+        self.step += 1
+        if self.domain.is_terminal(self.state):
+            self.done = TERMINAL
+        elif self.cap and self.step >= self.cap:
+            self.done = TRUNCATED

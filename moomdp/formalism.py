@@ -1,0 +1,149 @@
+"""The MOO-MDP formalism <C, O, U, T, D, R> as a small typed API.
+
+A domain is written as object classes with finite attributes, terms (boolean
+functions of the state and the acting agent) and rules <action, condition, effect,
+probability>. :meth:`MOOMDP.step` applies a joint action the way the paper does:
+the individual actions one after another in agent order, each firing the first of
+its rules whose condition holds. :func:`abstract_state` is κ(s, z).
+
+The concrete state is plain data so it can travel over the bus unchanged: a mapping
+from class name to that class's objects in id order, each object a list of its
+attribute values in the class's attribute order (the object id is its position).
+"""
+
+from __future__ import annotations
+
+import random
+from collections import Counter
+from collections.abc import Callable, Hashable, Mapping, Sequence
+from dataclasses import dataclass, field
+from itertools import product
+
+State = dict[str, list[list[int]]]
+"""Concrete state: class name -> objects in id order -> attribute values."""
+
+
+@dataclass(frozen=True)
+class Attribute:
+    """An attribute with a finite domain of integer values."""
+
+    name: str
+    domain: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class ObjectClass:
+    """A class of objects; ``static`` classes (walls) never change during a run."""
+
+    name: str
+    attributes: tuple[Attribute, ...]
+    static: bool = False
+
+    def object_states(self) -> frozenset[tuple[int, ...]]:
+        """Every possible object state of this class (for validating received ones)."""
+        return frozenset(product(*(a.domain for a in self.attributes)))
+
+
+Term = Callable[[State, int], bool]
+"""A boolean function of the state and the acting agent's index (touch_N, on...)."""
+
+Effect = Callable[[State, int], str | None]
+"""Changes attribute values in place for the acting agent; returns an event label
+(e.g. ``"wall"``) that the reward function counts, or None."""
+
+
+@dataclass(frozen=True)
+class Rule:
+    """<condition, effect, prob>, triggered by one individual action.
+
+    The condition is a conjunction of literals (term, required truth value).
+    """
+
+    name: str
+    action: int
+    condition: tuple[tuple[Term, bool], ...]
+    effect: Effect
+    prob: float = 1.0
+
+    def holds(self, state: State, agent: int) -> bool:
+        return all(term(state, agent) == want for term, want in self.condition)
+
+
+Reward = Callable[[Sequence[int], State, Counter], float]
+"""R(u, s', events): the reward every agent receives (cooperative domain). The rules'
+events carry what the reward needs of s (Goldmine counts gold taken and wall hits)."""
+
+
+@dataclass
+class MOOMDP:
+    """A multiagent object-oriented MDP with one agent class.
+
+    Attributes:
+        classes: every object class, in the order keys are built.
+        agent_class: the class whose objects are the agents, in agent order.
+        static_objects: objects of static classes, fixed for the whole run.
+        actions: names of the individual actions; an action is its index.
+        rules: the rules of D, in priority order per action.
+        reward: the common reward function.
+        terminal: the terminal-state test.
+    """
+
+    classes: tuple[ObjectClass, ...]
+    agent_class: str
+    static_objects: Mapping[str, list[list[int]]]
+    actions: tuple[str, ...]
+    rules: tuple[Rule, ...]
+    reward: Reward
+    terminal: Callable[[State], bool]
+    _by_action: dict[int, tuple[Rule, ...]] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._by_action = {a: tuple(r for r in self.rules if r.action == a) for a in range(len(self.actions))}
+
+    @property
+    def dynamic_classes(self) -> tuple[ObjectClass, ...]:
+        return tuple(c for c in self.classes if not c.static)
+
+    def step(
+        self, state: State, joint_action: Sequence[int], rng: random.Random | None = None
+    ) -> tuple[float, Counter]:
+        """Apply ``joint_action`` to ``state`` in place; return (reward, events).
+
+        Rules with probability below 1 draw from ``rng``.
+        """
+        events: Counter = Counter()
+        for agent, action in enumerate(joint_action):
+            for rule in self._by_action[action]:
+                if rule.holds(state, agent):
+                    if rule.prob < 1.0 and (rng is None or rng.random() >= rule.prob):
+                        break
+                    event = rule.effect(state, agent)
+                    if event is not None:
+                        events[event] += 1
+                    break
+        return self.reward(joint_action, state, events), events
+
+
+def abstract_state(
+    state: Mapping[str, Sequence[Sequence[int]]],
+    agent_class: str,
+    agent: int,
+    key_classes: Sequence[str],
+    abstracted: frozenset[str],
+) -> Hashable:
+    """κ(s, z): agent ``agent``'s abstract state as a hashable key.
+
+    The agent keeps its identity and own attributes; objects of the abstracted
+    classes become a multiset (a sorted tuple) of their attribute values; objects of
+    other classes keep their ids (their order). With ``abstracted`` empty this is the
+    full concrete state, seen from the agent.
+    """
+    own = state[agent_class][agent]
+    parts: list[Hashable] = [tuple(own)]
+    for name in key_classes:
+        objs = state[name]
+        if name == agent_class:
+            objs = [*objs[:agent], *objs[agent + 1 :]]
+        values = [tuple(o) for o in objs]
+        parts.append(tuple(sorted(values)) if name in abstracted else tuple(values))
+    return tuple(parts)

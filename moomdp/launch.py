@@ -1,0 +1,114 @@
+"""Wiring components to a bus: one component per process over Zenoh, every component
+in one process on the loopback bus, or a whole local run as separate OS processes."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from moomdp.bus import Bus, LoopbackBus
+from moomdp.component import Component, RunError, serve
+from moomdp.config import RunConfig
+from moomdp.results import Row
+
+
+def run_loopback(config: RunConfig, timeout: float = 60.0, progress=None) -> list[Row]:
+    """Run ``config`` with every component on one in-process bus; return its rows."""
+    from agent_node.node import AgentNode
+    from env_server.server import EnvServer
+    from orchestrator.orchestrator import Orchestrator
+
+    bus = LoopbackBus()
+    orchestrator = Orchestrator(bus, config, timeout, progress)
+    env = EnvServer(bus, config.run_id, timeout)
+    agents = [AgentNode(bus, config.run_id, a, timeout) for a in config.agent_ids]
+    serve(bus, [orchestrator, env, *agents])
+    return orchestrator.rows
+
+
+def run_on_zenoh(make: Callable[[Bus], Component], open_bus: Callable[[], Bus]) -> Component:
+    """Open a Zenoh session, run the component ``make`` builds on it, always close it.
+
+    SIGTERM ends the process like Ctrl-C does, through the ``finally``.
+    """
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    bus = open_bus()
+    try:
+        component = make(bus)
+        try:
+            serve(bus, [component])
+        except RunError as exc:
+            abort = getattr(component, "abort", None)
+            if abort is not None:
+                abort(str(exc))
+            raise
+        return component
+    finally:
+        bus.close()
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for_port(port: int, timeout: float, proc: subprocess.Popen) -> None:
+    """Wait until the router accepts connections on ``port``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RunError(f"the Zenoh router exited with code {proc.returncode} before listening")
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.05)
+    raise RunError(f"the Zenoh router did not listen on 127.0.0.1:{port} within {timeout:g} s")
+
+
+def run_processes(config: RunConfig, out: Path, timeout: float, experiment_args: Sequence[str]) -> None:
+    """Start a router, the env server, one agent per miner and the orchestrator as
+    separate processes on 127.0.0.1; wait for the orchestrator; stop them all.
+
+    Raises:
+        RunError: a process failed (named), or a wait timed out.
+    """
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    cli = [sys.executable, "-m", "moomdp"]
+    bus_args = ["--run-id", config.run_id, "--connect", endpoint, "--timeout", str(timeout)]
+    procs: dict[str, subprocess.Popen] = {}
+    try:
+        procs["router"] = subprocess.Popen([*cli, "router", "--listen", endpoint])
+        wait_for_port(int(endpoint.rsplit(":", 1)[1]), timeout, procs["router"])
+        procs["env-server"] = subprocess.Popen([*cli, "env-server", *bus_args])
+        for agent in config.agent_ids:
+            procs[agent] = subprocess.Popen([*cli, "agent", "--agent", agent, *bus_args])
+        procs["orchestrator"] = subprocess.Popen(
+            [*cli, "orchestrator", *bus_args, *experiment_args, "--out", str(out)]
+        )
+        while procs["orchestrator"].poll() is None:
+            for name, proc in procs.items():
+                if name != "orchestrator" and proc.poll() not in (None, 0):
+                    raise RunError(f"{name} exited with code {proc.returncode}")
+            time.sleep(0.05)
+        if procs["orchestrator"].returncode != 0:
+            raise RunError(f"orchestrator exited with code {procs['orchestrator'].returncode}")
+        for name, proc in procs.items():
+            if name != "router" and proc.wait(timeout) != 0:
+                raise RunError(f"{name} exited with code {proc.returncode}")
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.terminate()
+        for proc in procs.values():
+            try:
+                proc.wait(5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()

@@ -1,0 +1,144 @@
+"""The wire protocol: key expressions, msgpack message schemas and their validation.
+
+Every message is a msgpack map with ``v`` (schema version), ``kind`` and ``run`` (run
+id); step messages carry a list of per-trial entries, each naming its trial, episode
+and step, so a stale or foreign message is recognised and one message serves many
+trials. The README documents every schema for clients in other languages.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
+
+import msgpack
+
+SCHEMA_VERSION = 1
+MAX_PAYLOAD = 16 * 1024 * 1024
+
+# done flags of a state entry
+RUNNING, TERMINAL, TRUNCATED = 0, 1, 2
+NO_ACTION = -1
+
+
+class ProtocolError(ValueError):
+    """A received message that is not valid; ``reason`` names the kind of fault."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class Keys:
+    """The key expressions of one run, all under ``moomdp/<run_id>/``."""
+
+    run_id: str
+
+    @property
+    def root(self) -> str:
+        return f"moomdp/{self.run_id}"
+
+    @property
+    def config(self) -> str:
+        return f"{self.root}/config"
+
+    @property
+    def ready(self) -> str:
+        return f"{self.root}/ready"
+
+    @property
+    def episodes(self) -> str:
+        return f"{self.root}/episodes"
+
+    @property
+    def state(self) -> str:
+        return f"{self.root}/state"
+
+    def action(self, agent: str) -> str:
+        return f"{self.root}/action/{agent}"
+
+    @property
+    def actions(self) -> str:
+        return f"{self.root}/action/*"
+
+    @property
+    def result(self) -> str:
+        return f"{self.root}/result"
+
+    @property
+    def control(self) -> str:
+        return f"{self.root}/control"
+
+    def alive(self, role: str, ident: str) -> str:
+        return f"{self.root}/alive/{role}/{ident}"
+
+    @property
+    def alive_all(self) -> str:
+        return f"{self.root}/alive/**"
+
+
+def encode(kind: str, run_id: str, **fields: Any) -> bytes:
+    """One message as msgpack bytes."""
+    return msgpack.packb({"v": SCHEMA_VERSION, "kind": kind, "run": run_id, **fields})
+
+
+def decode(payload: bytes, kind: str, run_id: str) -> dict[str, Any]:
+    """Parse and check the envelope of a ``kind`` message of run ``run_id``.
+
+    Raises:
+        ProtocolError: not msgpack, not a map, another schema version, kind or run.
+    """
+    if len(payload) > MAX_PAYLOAD:
+        raise ProtocolError("oversized")
+    try:
+        msg = msgpack.unpackb(payload, use_list=False, strict_map_key=False)
+    except Exception as exc:  # msgpack raises several unrelated types on garbage
+        raise ProtocolError("undecodable") from exc
+    if not isinstance(msg, dict):
+        raise ProtocolError("not a map")
+    if msg.get("v") != SCHEMA_VERSION:
+        raise ProtocolError("schema version")
+    if msg.get("kind") != kind:
+        raise ProtocolError("wrong kind")
+    if msg.get("run") != run_id:
+        raise ProtocolError("foreign run")
+    return msg
+
+
+def field(msg: dict[str, Any], name: str, typ: type | tuple[type, ...]) -> Any:
+    """``msg[name]``, which must exist and be of ``typ`` (bools are not ints here)."""
+    value = msg.get(name)
+    if not isinstance(value, typ) or (isinstance(value, bool) and typ is not bool):
+        raise ProtocolError(f"bad field {name}")
+    return value
+
+
+def int_row(row: Any, length: int, what: str) -> tuple[int, ...]:
+    """A tuple of ``length`` ints (a per-trial entry or an object), else ProtocolError."""
+    if not isinstance(row, tuple) or len(row) != length or not all(type(v) is int for v in row):
+        raise ProtocolError(f"bad {what}")
+    return row
+
+
+class Rejections:
+    """Counts invalid messages per (key, reason) and logs each kind once."""
+
+    def __init__(self, logger: logging.Logger) -> None:
+        self.logger = logger
+        self.counts: Counter[tuple[str, str]] = Counter()
+
+    def add(self, key: str, reason: str) -> None:
+        kind = (key, reason)
+        if kind not in self.counts:
+            self.logger.warning("rejected a message on %s: %s (further ones only counted)", key, reason)
+        self.counts[kind] += 1
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+    def summary(self) -> dict[str, int]:
+        return {f"{key} {reason}": n for (key, reason), n in sorted(self.counts.items())}

@@ -1,0 +1,84 @@
+"""results.csv: one row per evaluation episode, and the statistics over trials."""
+
+from __future__ import annotations
+
+import csv
+import math
+import statistics
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import astuple, dataclass, fields
+from pathlib import Path
+
+COLUMNS = ("algorithm", "trial", "episode", "steps", "return", "discounted_return", "qtable_entries")
+
+
+@dataclass(frozen=True, order=True)
+class Row:
+    """One evaluation episode; ``episode`` counts the learning episodes done."""
+
+    algorithm: str
+    trial: int
+    episode: int
+    steps: int
+    ret: float
+    discounted_return: float
+    qtable_entries: float
+
+
+def write_results(path: Path, rows: Iterable[Row]) -> None:
+    """Write ``rows`` sorted, so the file never depends on arrival order."""
+    with open(path, "w", newline="") as f:
+        out = csv.writer(f, lineterminator="\n")
+        out.writerow(COLUMNS)
+        for row in sorted(rows):
+            out.writerow(astuple(row))
+
+
+def read_results(path: Path) -> list[Row]:
+    """Parse a results.csv written by :func:`write_results`.
+
+    Raises:
+        ValueError: the file does not have the results columns.
+    """
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        if tuple(next(reader, ())) != COLUMNS:
+            raise ValueError(f"{path} is not a results.csv (expected columns {','.join(COLUMNS)})")
+        types = [f.type for f in fields(Row)]
+        conv = {"str": str, "int": int, "float": float}
+        return [Row(*(conv[t](v) for t, v in zip(types, line))) for line in reader]
+
+
+def t_quantile(df: int) -> float:
+    """Two-sided 95% quantile of Student's t with ``df`` degrees of freedom."""
+    exact = {1: 12.7062, 2: 4.3027, 3: 3.1824, 4: 2.7764}
+    if df in exact:
+        return exact[df]
+    # Cornish-Fisher expansion around the normal quantile: error < 1e-3 for df >= 5.
+    z = 1.959964
+    return (
+        z
+        + (z**3 + z) / (4 * df)
+        + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * df**2)
+        + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * df**3)
+    )
+
+
+def mean_ci(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and half-width of its 95% confidence interval (0 for a single value)."""
+    mean = statistics.fmean(values)
+    if len(values) < 2:
+        return mean, 0.0
+    return mean, t_quantile(len(values) - 1) * statistics.stdev(values) / math.sqrt(len(values))
+
+
+def curves(rows: Iterable[Row], metric: str) -> dict[str, list[tuple[int, float, float, int]]]:
+    """Per algorithm: (episode, mean, CI half-width, trials) of ``metric`` per episode."""
+    groups: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for row in rows:
+        groups[row.algorithm][row.episode].append(getattr(row, metric))
+    return {
+        alg: [(ep, *mean_ci(vals), len(vals)) for ep, vals in sorted(by_ep.items())]
+        for alg, by_ep in groups.items()
+    }

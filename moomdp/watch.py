@@ -1,0 +1,95 @@
+"""``moomdp watch``: a live terminal view of one trial of a run.
+
+It joins like any component (a liveliness token under ``alive/watch/``, so the
+orchestrator announces the configuration to it) but only listens: ``config``,
+``state`` and ``result``. It keeps just the latest state, so it never slows a run.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Callable
+
+from moomdp.bus import Bus
+from moomdp.config import ConfigError, RunConfig
+from moomdp.goldmine import Goldmine
+from moomdp.protocol import Keys, ProtocolError, decode
+
+FRAME = 0.1
+
+
+def watch(open_bus: Callable[[], Bus], run_id: str, trial: int, out=sys.stdout) -> None:
+    """Show ``trial`` of run ``run_id`` until the run stops or Ctrl-C."""
+    keys = Keys(run_id)
+    view: dict = {"domain": None, "entry": None, "tick": 0, "results": [], "stopped": False}
+
+    def on_config(key: str, payload: bytes) -> None:
+        try:
+            config = RunConfig.from_dict(decode(payload, "config", run_id).get("config"))
+        except (ProtocolError, ConfigError):
+            return
+        view["config"], view["domain"] = config, Goldmine(config.spec)
+
+    def on_state(key: str, payload: bytes) -> None:
+        try:
+            msg = decode(payload, "state", run_id)
+        except ProtocolError:
+            return
+        for entry in msg.get("trials", ()):
+            if isinstance(entry, tuple) and entry[:1] == (trial,):
+                view["entry"], view["tick"] = entry, msg.get("tick")
+
+    def on_result(key: str, payload: bytes) -> None:
+        try:
+            msg = decode(payload, "result", run_id)
+        except ProtocolError:
+            return
+        view["results"] += [e for e in msg.get("trials", ()) if isinstance(e, tuple) and e[:1] == (trial,)]
+        del view["results"][:-5]
+
+    def on_control(key: str, payload: bytes) -> None:
+        try:
+            view["stopped"] = decode(payload, "control", run_id).get("cmd") in ("stop", "abort")
+        except ProtocolError:
+            return
+
+    bus = open_bus()
+    try:
+        bus.subscribe(keys.config, on_config)
+        bus.subscribe(keys.state, on_state)
+        bus.subscribe(keys.result, on_result)
+        bus.subscribe(keys.control, on_control)
+        bus.declare_token(keys.alive("watch", f"watch-{os.getpid()}"))
+        next_frame = 0.0
+        while not view["stopped"]:
+            bus.dispatch(FRAME / 2)
+            if time.monotonic() >= next_frame:
+                next_frame = time.monotonic() + FRAME
+                out.write("\x1b[H\x1b[2J" + "\n".join(frame(view, run_id, trial)) + "\n")
+                out.flush()
+        out.write(f"run {run_id} ended\n")
+    except KeyboardInterrupt:
+        pass
+    finally:
+        bus.close()
+
+
+def frame(view: dict, run_id: str, trial: int) -> list[str]:
+    """The text of one frame."""
+    lines = [f"moomdp watch: run {run_id}, trial {trial}"]
+    entry, domain = view["entry"], view["domain"]
+    if domain is None or entry is None:
+        return lines + ["waiting for the run..."]
+    _, episode, step, evaluation, reward, done, objects = entry
+    state = {name: [o[1:] for o in objs] for name, objs in objects.items()}
+    kind = "greedy evaluation" if evaluation else "learning"
+    status = ("", " (all gold collected)", " (step cap)")[done] if done in (0, 1, 2) else ""
+    lines += [
+        f"tick {view['tick']}  episode {episode} ({kind})  step {step}  reward {reward:.2f}{status}",
+        "",
+    ]
+    lines += domain.render(state) + ["", "last episodes: episode steps return discounted"]
+    lines += [f"  {e[1]:>6} {e[2]:>5} {e[3]:>7.1f} {e[4]:>9.2f}" for e in view["results"]]
+    return lines

@@ -1,0 +1,131 @@
+"""The Zenoh implementation of :class:`moomdp.bus.Bus`."""
+
+from __future__ import annotations
+
+import queue
+from collections.abc import Sequence
+
+import zenoh
+
+from moomdp.bus import Bus, Handler, Token, TokenHandler
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+class BusError(RuntimeError):
+    """The bus could not be opened or configured; the message says why."""
+
+
+def _first_line(exc: BaseException) -> str:
+    return str(exc).split(" at /")[0].strip().splitlines()[0]
+
+
+def zenoh_config(
+    mode: str,
+    connect: Sequence[str] = (),
+    listen: Sequence[str] = (),
+    config_file: str | None = None,
+) -> zenoh.Config:
+    """A session config: ``config_file`` as given (TLS, auth, a remote router), else
+    the safe local default (no multicast scouting, no gossip). Endpoints given
+    explicitly override the file's."""
+    try:
+        if config_file:
+            conf = zenoh.Config.from_file(config_file)
+        else:
+            conf = zenoh.Config()
+            conf.insert_json5("mode", f'"{mode}"')
+            conf.insert_json5("scouting/multicast/enabled", "false")
+            conf.insert_json5("scouting/gossip/enabled", "false")
+        if connect:
+            conf.insert_json5("connect/endpoints", _json_list(connect))
+        if listen:
+            conf.insert_json5("listen/endpoints", _json_list(listen))
+    except (zenoh.ZError, ValueError, OSError) as exc:
+        where = f" in {config_file}" if config_file else ""
+        raise BusError(f"invalid Zenoh configuration{where}: {_first_line(exc)}") from None
+    return conf
+
+
+def _json_list(items: Sequence[str]) -> str:
+    return "[" + ",".join(f'"{e}"' for e in items) + "]"
+
+
+class ZenohBus(Bus):
+    """A Zenoh session; callbacks only enqueue, handlers run in :meth:`dispatch`."""
+
+    def __init__(self, config: zenoh.Config) -> None:
+        zenoh.init_log_from_env_or("error")
+        try:
+            self._session = zenoh.open(config)
+        except zenoh.ZError as exc:
+            raise BusError(f"cannot open a Zenoh session: {_first_line(exc)}") from None
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._declared: list = []
+
+    def publish(self, key: str, payload: bytes) -> None:
+        pub = self._publishers.get(key)
+        if pub is None:
+            # Step messages must never be dropped: BLOCK instead of the default DROP.
+            pub = self._publishers[key] = self._session.declare_publisher(
+                key, congestion_control=zenoh.CongestionControl.BLOCK, express=True
+            )
+        pub.put(payload)
+
+    def subscribe(self, key_expr: str, handler: Handler) -> None:
+        put = self._queue.put
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            put((handler, str(sample.key_expr), sample.payload.to_bytes()))
+
+        self._declared.append(self._session.declare_subscriber(key_expr, on_sample))
+
+    def declare_token(self, key: str) -> Token:
+        token = _ZenohToken(self._session.liveliness().declare_token(key))
+        self._declared.append(token)
+        return token
+
+    def watch_tokens(self, key_expr: str, handler: TokenHandler) -> None:
+        put = self._queue.put
+
+        def on_change(sample: zenoh.Sample) -> None:
+            put((handler, str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))
+
+        self._declared.append(
+            self._session.liveliness().declare_subscriber(key_expr, on_change, history=True)
+        )
+
+    def dispatch(self, timeout: float) -> int:
+        try:
+            item = self._queue.get(timeout=timeout)
+        except queue.Empty:
+            return 0
+        ran = 0
+        while True:
+            handler, key, arg = item
+            handler(key, arg)
+            ran += 1
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                return ran
+
+    def close(self) -> None:
+        for entity in reversed(self._declared):
+            entity.undeclare()  # a second undeclare of a token is a no-op
+        for pub in self._publishers.values():
+            pub.undeclare()
+        self._declared.clear()
+        self._publishers.clear()
+        self._session.close()
+
+
+class _ZenohToken(Token):
+    def __init__(self, token: zenoh.LivelinessToken) -> None:
+        self._token: zenoh.LivelinessToken | None = token
+
+    def undeclare(self) -> None:
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None

@@ -1,0 +1,1 @@
+"""orchestrator process: see the package modules."""

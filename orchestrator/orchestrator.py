@@ -1,0 +1,196 @@
+"""The orchestrator: the run's single source of configuration and its sequencer.
+
+It announces the configuration on ``config`` (again whenever a component appears, so
+late joiners and watchers get it), waits until the env server and every agent node
+acknowledge it, then feeds the env server one episode command per trial at a time on
+``episodes``, collects the results, and ends the run with ``control: stop``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+from moomdp.bus import Bus
+from moomdp.component import Component, RunError, config_digest
+from moomdp.config import RunConfig
+from moomdp.protocol import Keys, ProtocolError, Rejections, decode, encode, field, int_row
+from moomdp.results import Row
+from moomdp.schedule import trial_schedule
+
+REANNOUNCE = 0.5
+
+
+class Orchestrator(Component):
+    """Runs ``config`` to the end and returns its rows in :attr:`rows`."""
+
+    role = ident = "orchestrator"
+
+    def __init__(self, bus: Bus, config: RunConfig, timeout: float = 60.0, progress: Any = None) -> None:
+        self.bus = bus
+        self.config = config
+        self.timeout = timeout
+        self.progress = progress
+        self.keys = Keys(config.run_id)
+        self.log = logging.getLogger("moomdp.orchestrator")
+        self.rejections = Rejections(self.log)
+        self.schedule = trial_schedule(config)
+        self.expected = {"env-server": "env-server", **{a: "agent" for a in config.agent_ids}}
+        self.digest = config_digest(config)
+        self.ready: set[str] = set()
+        self.present: set[str] = set()
+        self.running = False
+        self.stopping = 0.0  # when the stop was first sent
+        self.pending = list(range(config.trials))  # trials not started, in order
+        self.next_episode: dict[int, int] = {}  # trials in flight -> episode awaited
+        self.started_at: dict[int, float] = {}
+        self.wall_time: dict[int, float] = {}
+        self.rows: list[Row] = []
+        self.announced = 0.0
+        self.last_news = time.monotonic()
+        self._config_msg = encode("config", config.run_id, config=config.to_dict())
+        bus.subscribe(self.keys.ready, self._on_ready)
+        bus.subscribe(self.keys.result, self._on_result)
+        bus.watch_tokens(self.keys.alive_all, self._on_token)
+        bus.declare_token(self.keys.alive(self.role, self.ident))
+
+    def _announce(self) -> None:
+        self.announced = time.monotonic()
+        self.bus.publish(self.keys.config, self._config_msg)
+
+    def _on_token(self, key: str, alive: bool) -> None:
+        role, ident = key.split("/")[-2:]
+        if self.expected.get(ident) == role:
+            (self.present.add if alive else self.present.discard)(ident)
+        if alive:
+            self._announce()
+        elif self.stopping:
+            self.finished = not self.present
+        elif self.running and self.expected.get(ident) == role:
+            raise RunError(f"{ident} ({role}) left the run before it ended")
+
+    def _on_ready(self, key: str, payload: bytes) -> None:
+        try:
+            msg = decode(payload, "ready", self.keys.run_id)
+            ident, role = field(msg, "id", str), field(msg, "role", str)
+            if self.expected.get(ident) != role:
+                raise ProtocolError("not a component of this run")
+            if field(msg, "config", str) != self.digest:
+                raise ProtocolError("runs another configuration")
+        except ProtocolError as exc:
+            self.rejections.add(key, exc.reason)
+            return
+        self.ready.add(ident)
+        if not self.running and self.ready == set(self.expected):
+            self._start()
+
+    def _start(self) -> None:
+        self.running = True
+        self.last_news = time.monotonic()
+        self.log.info("all %d components ready; starting", len(self.expected))
+        commands = [self._begin(self.pending.pop(0)) for _ in range(self.config.batch)]
+        self._send(commands)
+
+    def _begin(self, trial: int) -> list[int]:
+        self.next_episode[trial] = 0
+        self.started_at[trial] = time.monotonic()
+        return self._command(trial, 0)
+
+    def _command(self, trial: int, episode: int) -> list[int]:
+        e = self.schedule[episode]
+        return [trial, episode, int(e.evaluation), e.cap]
+
+    def _send(self, commands: list[list[int]]) -> None:
+        if commands:
+            self.bus.publish(self.keys.episodes, encode("episodes", self.keys.run_id, trials=commands))
+
+    def _on_result(self, key: str, payload: bytes) -> None:
+        try:
+            msg = decode(payload, "result", self.keys.run_id)
+            results = []
+            for entry in field(msg, "trials", tuple):
+                if not isinstance(entry, tuple) or len(entry) != 6:
+                    raise ProtocolError("bad result entry")
+                trial, episode, steps = int_row(entry[:3], 3, "result entry")
+                if not all(isinstance(v, float) for v in entry[3:]):
+                    raise ProtocolError("bad result entry")
+                if self.next_episode.get(trial) != episode:
+                    raise ProtocolError("unexpected episode")
+                results.append((trial, episode, steps, *entry[3:]))
+        except ProtocolError as exc:
+            self.rejections.add(key, exc.reason)
+            return
+        self.last_news = time.monotonic()
+        commands, released = [], []
+        for trial, episode, steps, ret, disc, entries in results:
+            e = self.schedule[episode]
+            if e.evaluation:
+                row = Row(self.config.algorithm, trial, e.learned, steps, ret, disc, entries)
+                self.rows.append(row)
+            if self.progress is not None:
+                self.progress.update(1)
+            elapsed = self.last_news - self.started_at[trial]
+            over_time = self.config.time_limit and elapsed > self.config.time_limit
+            if episode + 1 < len(self.schedule) and not over_time:
+                self.next_episode[trial] = episode + 1
+                commands.append(self._command(trial, episode + 1))
+                continue
+            if over_time:
+                self.log.warning("trial %d stopped at its time limit after episode %d", trial, episode)
+            del self.next_episode[trial]
+            self.wall_time[trial] = elapsed
+            released.append(trial)
+            if self.pending:
+                commands.append(self._begin(self.pending.pop(0)))
+        self._send(commands)
+        if released:
+            self.bus.publish(
+                self.keys.control, encode("control", self.keys.run_id, cmd="release", trials=released)
+            )
+        if not self.next_episode and not self.pending:
+            self.stopping = time.monotonic()
+            self._stop()
+
+    def _stop(self) -> None:
+        """Ask everyone to stop; the orchestrator leaves last, once all have left."""
+        self.bus.publish(self.keys.control, encode("control", self.keys.run_id, cmd="stop"))
+        self.finished = not self.present
+
+    def tick(self, now: float) -> None:
+        if self.stopping:
+            if now - self.stopping > self.timeout:
+                raise RunError(f"orchestrator: {', '.join(sorted(self.present))} did not stop")
+            if now - self.announced > REANNOUNCE:
+                self.announced = now
+                self._stop()
+            return
+        if self.running:
+            if now - self.last_news > self.timeout:
+                raise RunError(f"orchestrator: no episode result from env-server for {self.timeout:g} s")
+            return
+        if now - self.announced > REANNOUNCE:
+            self._announce()
+        if now - self.last_news > self.timeout:
+            missing = sorted(f"{i} ({r})" for i, r in self.expected.items() if i not in self.ready)
+            raise RunError(
+                f"orchestrator: timed out after {self.timeout:g} s waiting for "
+                f"{', '.join(missing)} to join run {self.config.run_id}"
+            )
+
+    def abort(self, reason: str) -> None:
+        """Tell every component the run is over because of ``reason``."""
+        self.bus.publish(self.keys.control, encode("control", self.keys.run_id, cmd="abort", reason=reason))
+
+
+def write_outputs(out: Path, config: RunConfig, rows: list[Row]) -> None:
+    """results.csv, config.json (enough to rerun) and learning_curves.png in ``out``."""
+    from moomdp.plotting import plot_curves
+    from moomdp.results import write_results
+
+    out.mkdir(parents=True, exist_ok=True)
+    write_results(out / "results.csv", rows)
+    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+    plot_curves(rows, out / "learning_curves.png")
