@@ -29,6 +29,7 @@ class AgentNode(Participant):
         self.ident = agent_id
         super().__init__(bus, run_id, timeout)
         self.agents: dict[int, LearningAgent] = {}
+        self.released: set[int] = set()
         self.last_tick = 0
         self.action_key = self.keys.action(agent_id)
         bus.subscribe(self.keys.state, self._on_state)
@@ -50,6 +51,7 @@ class AgentNode(Participant):
     def release(self, trials: Sequence[int]) -> None:
         for trial in trials:
             self.agents.pop(trial, None)
+            self.released.add(trial)
 
     def _on_state(self, key: str, payload: bytes) -> None:
         config = self.config
@@ -93,8 +95,8 @@ class AgentNode(Participant):
             and isinstance(objects, dict)
         ):
             raise ProtocolError("bad state entry")
-        if not 0 <= trial < config.trials:
-            raise ProtocolError("unknown trial")
+        if not 0 <= trial < config.trials or trial in self.released:
+            raise ProtocolError("unknown or finished trial")
         agent = self.agents.get(trial)
         if agent is None:
             agent = self.agents[trial] = LearningAgent(config, self.ident, trial)

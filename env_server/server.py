@@ -29,6 +29,7 @@ class EnvServer(Participant):
         super().__init__(bus, run_id, timeout)
         self.envs: dict[int, TrialEnvironment] = {}
         self.active: dict[int, TrialEnvironment] = {}  # an episode in flight or ending
+        self.released: set[int] = set()  # finished trials, never to start again
         self.tick_no = 0
         self.in_tick: list[TrialEnvironment] = []
         self.replies: dict[str, dict[int, tuple[int, int]]] = {}
@@ -43,7 +44,9 @@ class EnvServer(Participant):
 
     def release(self, trials: Any) -> None:
         for trial in trials:
-            self.envs.pop(trial, None)
+            if trial not in self.active:
+                self.envs.pop(trial, None)
+                self.released.add(trial)
 
     def _on_episodes(self, key: str, payload: bytes) -> None:
         if self.config is None:
@@ -55,8 +58,8 @@ class EnvServer(Participant):
             if len({c[0] for c in commands}) != len(commands):
                 raise ProtocolError("duplicate trial")
             for trial, episode, _, _ in commands:
-                if not 0 <= trial < self.config.trials:
-                    raise ProtocolError("unknown trial")
+                if not 0 <= trial < self.config.trials or trial in self.released:
+                    raise ProtocolError("unknown or finished trial")
                 env = self.envs.get(trial)
                 if (env.episode if env else -1) + 1 != episode or trial in self.active:
                     raise ProtocolError("episode out of order")

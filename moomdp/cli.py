@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
 from pathlib import Path
@@ -138,7 +139,9 @@ def _report(rows, config: RunConfig, out: Path) -> None:
         f"steps {last['steps'][1]:.1f} ± {last['steps'][2]:.1f}, "
         f"Q-table entries {last['qtable_entries'][1]:.0f}"
     )
-    print(f"wrote {out}/results.csv, {out}/config.json, {out}/learning_curves.png")
+    summary = json.loads((out / "summary.json").read_text())
+    print(f"{summary['env_steps']} environment steps at {summary['env_steps_per_second']} steps/s")
+    print(f"wrote results.csv, config.json, summary.json and learning_curves.png in {out}/")
 
 
 def _progress(config: RunConfig):
@@ -157,8 +160,9 @@ def _cmd_run(args: argparse.Namespace) -> None:
         from orchestrator.orchestrator import write_outputs
 
         with _progress(config) as bar:
-            rows = run_loopback(config, args.timeout, bar)
-        write_outputs(args.out, config, rows)
+            orch = run_loopback(config, args.timeout, bar)
+        write_outputs(args.out, config, orch.rows, orch.summary())
+        rows = orch.rows
     else:
         from moomdp.launch import run_processes
         from moomdp.results import read_results
@@ -175,7 +179,7 @@ def _cmd_orchestrator(args: argparse.Namespace) -> None:
     config = _config(args)
     with _progress(config) as bar:
         orch = run_on_zenoh(lambda bus: Orchestrator(bus, config, args.timeout, bar), _open_bus(args))
-    write_outputs(args.out, config, orch.rows)
+    write_outputs(args.out, config, orch.rows, orch.summary())
 
 
 def _cmd_env(args: argparse.Namespace) -> None:

@@ -10,15 +10,19 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from moomdp.bus import Bus, LoopbackBus
 from moomdp.component import Component, RunError, serve
 from moomdp.config import RunConfig
-from moomdp.results import Row
+
+if TYPE_CHECKING:
+    from orchestrator.orchestrator import Orchestrator
 
 
-def run_loopback(config: RunConfig, timeout: float = 60.0, progress=None) -> list[Row]:
-    """Run ``config`` with every component on one in-process bus; return its rows."""
+def run_loopback(config: RunConfig, timeout: float = 60.0, progress=None) -> Orchestrator:
+    """Run ``config`` with every component on one in-process bus; return the finished
+    orchestrator (its ``rows`` and ``summary()``)."""
     from agent_node.node import AgentNode
     from env_server.server import EnvServer
     from orchestrator.orchestrator import Orchestrator
@@ -28,7 +32,7 @@ def run_loopback(config: RunConfig, timeout: float = 60.0, progress=None) -> lis
     env = EnvServer(bus, config.run_id, timeout)
     agents = [AgentNode(bus, config.run_id, a, timeout) for a in config.agent_ids]
     serve(bus, [orchestrator, env, *agents])
-    return orchestrator.rows
+    return orchestrator
 
 
 def run_on_zenoh(make: Callable[[Bus], Component], open_bus: Callable[[], Bus]) -> Component:

@@ -49,6 +49,9 @@ class Orchestrator(Component):
         self.started_at: dict[int, float] = {}
         self.wall_time: dict[int, float] = {}
         self.rows: list[Row] = []
+        self.env_steps = 0
+        self.episodes_done = 0
+        self.run_time = (0.0, 0.0)  # start and end of the running phase
         self.announced = 0.0
         self.last_news = time.monotonic()
         self._config_msg = encode("config", config.run_id, config=config.to_dict())
@@ -90,6 +93,7 @@ class Orchestrator(Component):
     def _start(self) -> None:
         self.running = True
         self.last_news = time.monotonic()
+        self.run_time = (self.last_news, self.last_news)
         self.log.info("all %d components ready; starting", len(self.expected))
         commands = [self._begin(self.pending.pop(0)) for _ in range(self.config.batch)]
         self._send(commands)
@@ -127,6 +131,8 @@ class Orchestrator(Component):
         commands, released = [], []
         for trial, episode, steps, ret, disc, entries in results:
             e = self.schedule[episode]
+            self.env_steps += steps
+            self.episodes_done += 1
             if e.evaluation:
                 row = Row(self.config.algorithm, trial, e.learned, steps, ret, disc, entries)
                 self.rows.append(row)
@@ -152,6 +158,8 @@ class Orchestrator(Component):
             )
         if not self.next_episode and not self.pending:
             self.stopping = time.monotonic()
+            self.rows.sort()
+            self.run_time = (self.run_time[0], self.stopping)
             self._stop()
 
     def _stop(self) -> None:
@@ -180,17 +188,31 @@ class Orchestrator(Component):
                 f"{', '.join(missing)} to join run {self.config.run_id}"
             )
 
+    def summary(self) -> dict[str, Any]:
+        """What the run did and how fast: not part of the deterministic results."""
+        seconds = self.run_time[1] - self.run_time[0]
+        return {
+            "env_steps": self.env_steps,
+            "episodes": self.episodes_done,
+            "run_seconds": round(seconds, 3),
+            "env_steps_per_second": round(self.env_steps / seconds, 1) if seconds else None,
+            "trial_seconds": {str(t): round(s, 3) for t, s in sorted(self.wall_time.items())},
+            "rejected_messages": self.rejections.summary(),
+        }
+
     def abort(self, reason: str) -> None:
         """Tell every component the run is over because of ``reason``."""
         self.bus.publish(self.keys.control, encode("control", self.keys.run_id, cmd="abort", reason=reason))
 
 
-def write_outputs(out: Path, config: RunConfig, rows: list[Row]) -> None:
-    """results.csv, config.json (enough to rerun) and learning_curves.png in ``out``."""
+def write_outputs(out: Path, config: RunConfig, rows: list[Row], summary: dict[str, Any]) -> None:
+    """results.csv, config.json (enough to rerun), summary.json (speed, rejections)
+    and learning_curves.png in ``out``."""
     from moomdp.plotting import plot_curves
     from moomdp.results import write_results
 
     out.mkdir(parents=True, exist_ok=True)
     write_results(out / "results.csv", rows)
     (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     plot_curves(rows, out / "learning_curves.png")

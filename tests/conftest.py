@@ -1,0 +1,48 @@
+import os
+import subprocess
+import sys
+
+import pytest
+
+from moomdp.launch import free_port
+
+SMALL = ["--trials", "2", "--episodes", "40", "--eval-every", "20", "--seed", "3"]
+
+
+def moomdp(*args: str, timeout: float = 120, **kw) -> subprocess.CompletedProcess:
+    """Run the CLI as a user would, in a fresh interpreter."""
+    return subprocess.run(
+        [sys.executable, "-m", "moomdp", *args], capture_output=True, text=True, timeout=timeout, **kw
+    )
+
+
+def spawn(*args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "moomdp", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+
+
+def one_line_error(proc: subprocess.CompletedProcess | subprocess.Popen, stderr: str) -> str:
+    assert "Traceback" not in stderr, stderr
+    lines = [line for line in stderr.splitlines() if "error" in line]
+    assert lines, stderr
+    return lines[-1]
+
+
+@pytest.fixture
+def endpoint():
+    return f"tcp/127.0.0.1:{free_port()}"
+
+
+@pytest.fixture
+def router(endpoint):
+    proc = spawn("router", "--listen", endpoint)
+    from moomdp.launch import wait_for_port
+
+    wait_for_port(int(endpoint.rsplit(":", 1)[1]), 10, proc)
+    yield endpoint
+    proc.terminate()
+    proc.wait(10)
+
+
+os.environ.setdefault("PYTHONUNBUFFERED", "1")

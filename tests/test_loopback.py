@@ -1,0 +1,201 @@
+"""The components on the in-process bus: determinism, batching, what agents receive,
+and rejection of malformed messages on every topic."""
+
+import msgpack
+import pytest
+import zenoh
+
+from agent_node.node import AgentNode
+from env_server.server import EnvServer
+from moomdp.bus import LoopbackBus
+from moomdp.component import Component, RunError, serve
+from moomdp.config import RunConfig
+from moomdp.launch import run_loopback
+from moomdp.protocol import Keys, ProtocolError, decode, encode
+from orchestrator.orchestrator import Orchestrator
+
+CONFIG = RunConfig(run_id="t", trials=3, episodes=60, eval_every=20, seed=5)
+
+
+@pytest.fixture(scope="module")
+def reference_rows():
+    return run_loopback(CONFIG).rows
+
+
+def test_rows_are_one_per_evaluation(reference_rows):
+    assert [(r.trial, r.episode) for r in reference_rows] == [(t, e) for t in range(3) for e in (20, 40, 60)]
+    assert all(r.algorithm == "dooq" and 0 < r.steps <= 500 for r in reference_rows)
+    # Q-tables only grow during a trial
+    for t in range(3):
+        sizes = [r.qtable_entries for r in reference_rows if r.trial == t]
+        assert sizes == sorted(sizes) and sizes[0] > 0
+
+
+def test_same_seed_same_rows_for_every_batch_size(reference_rows):
+    for k in (1, 2):
+        assert run_loopback(RunConfig(**{**CONFIG.to_dict(), "parallel_trials": k})).rows == reference_rows
+
+
+def test_another_seed_gives_other_rows(reference_rows):
+    assert run_loopback(RunConfig(**{**CONFIG.to_dict(), "seed": 6})).rows != reference_rows
+
+
+def test_dql_runs_and_differs(reference_rows):
+    rows = run_loopback(RunConfig(**{**CONFIG.to_dict(), "algorithm": "dql"})).rows
+    assert len(rows) == len(reference_rows) and rows != reference_rows
+
+
+class RecordingBus(LoopbackBus):
+    """Notes every subscription and every delivery, per subscribing component."""
+
+    def __init__(self):
+        super().__init__()
+        self.subscriptions, self.deliveries = [], []
+
+    def subscribe(self, key_expr, handler):
+        owner = handler.__self__
+        self.subscriptions.append((owner, key_expr))
+
+        def recording(key, payload):
+            self.deliveries.append((owner, key, payload))
+            handler(key, payload)
+
+        super().subscribe(key_expr, recording)
+
+
+def test_agent_nodes_never_receive_actions():
+    bus = RecordingBus()
+    config = RunConfig(run_id="t", trials=1, episodes=20, eval_every=10)
+    comps = [Orchestrator(bus, config), EnvServer(bus, "t")]
+    comps += [AgentNode(bus, "t", a) for a in config.agent_ids]
+    serve(bus, comps)
+    agents = set(comps[2:])
+    actions = zenoh.KeyExpr(Keys("t").root + "/action/**")
+    agent_exprs = [expr for owner, expr in bus.subscriptions if owner in agents]
+    assert len(agent_exprs) == 3 * 3
+    assert not any(zenoh.KeyExpr(e).intersects(actions) for e in agent_exprs)
+    received = [(key, msgpack.unpackb(p)) for owner, key, p in bus.deliveries if owner in agents]
+    assert {key.rsplit("/", 1)[1] for key, _ in received} == {"config", "control", "state"}
+    assert all(msg["kind"] != "action" and "action" not in msg for _, msg in received)
+    # while the env server did get every agent's actions
+    env_keys = {key for owner, key, _ in bus.deliveries if owner is comps[1]}
+    assert {f"moomdp/t/action/miner-{i}" for i in range(3)} <= env_keys
+
+
+class Saboteur(Component):
+    """Publishes malformed and stale messages on every key of the run, after every
+    fifth state message, so each component sees them in the middle of its work."""
+
+    finished = True
+
+    def __init__(self, bus, keys):
+        self.bus, self.keys, self.sent, self.own = bus, keys, 0, set()
+        bus.subscribe(keys.state, self.on_state)
+
+    def on_state(self, key, payload):
+        try:
+            msg = decode(payload, "state", self.keys.run_id)
+            tick = msg["tick"]
+            if payload in self.own or not msg["trials"] or tick % 5:
+                return
+        except (ProtocolError, KeyError):
+            return
+        entry = list(msg["trials"][0])
+        bad = {
+            "random bytes": b"\x93\xff\x00garbage",
+            "not msgpack map": msgpack.packb([1, 2, 3]),
+            "wrong schema": msgpack.packb({"v": 2, "kind": "state", "run": "t"}),
+            "foreign run": encode("state", "other", tick=tick + 1, trials=[entry]),
+            "wrong types": encode("state", "t", tick="x", trials=5),
+            "truncated": payload[: len(payload) // 2],
+        }
+        hostile = {
+            self.keys.state: [
+                encode("state", "t", tick=tick, trials=[entry]),  # stale: already seen
+                encode("state", "t", tick=tick + 10**6, trials=[[99, *entry[1:]]]),  # unknown trial
+                encode(
+                    "state", "t", tick=tick + 10**6, trials=[[entry[0], entry[1], entry[2] + 5, *entry[3:]]]
+                ),
+            ],
+            self.keys.action("miner-0"): [
+                encode("action", "t", agent="miner-0", tick=tick - 1, trials=[]),  # stale
+                encode(
+                    "action", "t", agent="miner-0", tick=tick, trials=[[*e[:3], 77, 0] for e in msg["trials"]]
+                ),
+                encode(  # another episode
+                    "action",
+                    "t",
+                    agent="miner-0",
+                    tick=tick,
+                    trials=[[e[0], e[1] + 1, e[2], 1, 0] for e in msg["trials"]],
+                ),
+                encode("action", "t", agent="miner-1", tick=tick, trials=[]),  # key/agent mismatch
+            ],
+            self.keys.action("miner-9"): [encode("action", "t", agent="miner-9", tick=tick, trials=[])],
+            self.keys.episodes: [
+                encode("episodes", "t", trials=[[0, 0, 0, 0]]),  # out of order or finished
+                encode("episodes", "t", trials=[[7, 0, 0, 0]]),  # no such trial
+            ],
+            self.keys.result: [encode("result", "t", trials=[[0, 999, 1, 1.0, 1.0, 1.0]])],
+            self.keys.ready: [encode("ready", "t", role="agent", id="miner-7", config="x")],
+            self.keys.control: [encode("control", "t", cmd="explode")],
+            self.keys.config: [encode("config", "t", config={"trials": -1})],
+        }
+        for k in hostile:
+            for payload_ in [*bad.values(), *hostile[k]]:
+                self.own.add(payload_)
+                self.bus.publish(k, payload_)
+                self.sent += 1
+
+
+def test_malformed_messages_on_every_topic_are_counted_and_change_nothing(reference_rows):
+    bus = LoopbackBus()
+    orch = Orchestrator(bus, CONFIG)
+    env = EnvServer(bus, "t")
+    saboteur = Saboteur(bus, Keys("t"))  # before the agents: its actions come first
+    agents = [AgentNode(bus, "t", a) for a in CONFIG.agent_ids]
+    serve(bus, [orch, env, *agents, saboteur])
+    assert orch.rows == reference_rows
+    rejected = orch.rejections.total + env.rejections.total + sum(a.rejections.total for a in agents)
+    assert saboteur.sent > 5_000
+    # each component drops everything aimed at it (agents also see the state garbage)
+    assert env.rejections.counts[("moomdp/t/action/miner-9", "unknown agent")] > 0
+    assert env.rejections.counts[("moomdp/t/action/miner-0", "stale tick")] > 0
+    assert env.rejections.counts[("moomdp/t/action/miner-0", "action out of range")] > 0
+    assert env.rejections.counts[("moomdp/t/action/miner-0", "entries do not match the tick")] > 0
+    assert agents[0].rejections.counts[("moomdp/t/state", "foreign run")] > 0
+    assert agents[0].rejections.counts[("moomdp/t/state", "step out of sequence")] > 0
+    assert orch.rejections.counts[("moomdp/t/result", "unexpected episode")] > 0
+    assert orch.rejections.counts[("moomdp/t/ready", "not a component of this run")] > 0
+    assert rejected > saboteur.sent  # garbage on shared keys reaches several components
+
+
+def test_a_component_that_leaves_ends_the_run_naming_it():
+    bus = LoopbackBus()
+    config = RunConfig(run_id="t", trials=1, episodes=50)
+    orch = Orchestrator(bus, config)
+    env = EnvServer(bus, "t")
+    agents = [AgentNode(bus, "t", a) for a in config.agent_ids]
+
+    class Killer(Component):
+        finished = True
+
+        def __init__(self):
+            bus.subscribe(Keys("t").state, self.on_state)
+
+        def on_state(self, key, payload):
+            if decode(payload, "state", "t")["tick"] == 100:
+                agents[1].token.undeclare()
+
+    Killer()
+    with pytest.raises(RunError, match=r"miner-1 \(agent\) left the run"):
+        serve(bus, [orch, env, *agents])
+
+
+def test_missing_component_times_out_naming_it():
+    bus = LoopbackBus()
+    config = RunConfig(run_id="t", trials=1, episodes=5)
+    comps = [Orchestrator(bus, config, timeout=0.3), EnvServer(bus, "t")]
+    comps += [AgentNode(bus, "t", a) for a in config.agent_ids[:2]]
+    with pytest.raises(RunError, match=r"waiting for miner-2 \(agent\) to join run t"):
+        serve(bus, comps)

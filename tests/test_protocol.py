@@ -1,0 +1,69 @@
+"""Key expressions and message envelopes."""
+
+import msgpack
+import pytest
+import zenoh
+
+from moomdp.bus import key_matches
+from moomdp.config import ConfigError, RunConfig
+from moomdp.protocol import SCHEMA_VERSION, Keys, ProtocolError, decode, encode
+
+
+@pytest.mark.parametrize(
+    ("expr", "key"),
+    [
+        ("moomdp/r/action/*", "moomdp/r/action/miner-0"),
+        ("moomdp/r/action/*", "moomdp/r/action/miner-0/x"),
+        ("moomdp/r/alive/**", "moomdp/r/alive/agent/miner-1"),
+        ("moomdp/r/alive/**", "moomdp/r/alive"),
+        ("moomdp/r/state", "moomdp/r/state"),
+        ("moomdp/r/state", "moomdp/r/statex"),
+        ("moomdp/*/state", "moomdp/other/state"),
+        ("**/state", "moomdp/r/state"),
+    ],
+)
+def test_loopback_matching_agrees_with_zenoh(expr, key):
+    assert key_matches(expr, key) == zenoh.KeyExpr(expr).intersects(zenoh.KeyExpr(key))
+
+
+def test_round_trip_and_envelope_checks():
+    payload = encode("state", "r1", tick=3, trials=[])
+    assert decode(payload, "state", "r1") == {
+        "v": SCHEMA_VERSION,
+        "kind": "state",
+        "run": "r1",
+        "tick": 3,
+        "trials": (),
+    }
+    cases = {
+        b"\xc1garbage": "undecodable",
+        msgpack.packb([1, 2]): "not a map",
+        msgpack.packb({"v": 99, "kind": "state", "run": "r1"}): "schema version",
+        encode("action", "r1"): "wrong kind",
+        encode("state", "r2"): "foreign run",
+        b"\x00" * (17 * 1024 * 1024): "oversized",
+    }
+    for payload, reason in cases.items():
+        with pytest.raises(ProtocolError) as err:
+            decode(payload, "state", "r1")
+        assert err.value.reason == reason
+
+
+def test_keys_of_a_run():
+    k = Keys("r1")
+    assert (k.state, k.action("miner-2"), k.alive("agent", "miner-2")) == (
+        "moomdp/r1/state",
+        "moomdp/r1/action/miner-2",
+        "moomdp/r1/alive/agent/miner-2",
+    )
+
+
+def test_config_round_trip_is_strict():
+    config = RunConfig(trials=3, preset="bracis2016")
+    assert RunConfig.from_dict(config.to_dict()) == config
+    with pytest.raises(ConfigError, match="unknown configuration fields: bogus"):
+        RunConfig.from_dict({**config.to_dict(), "bogus": 1})
+    with pytest.raises(ConfigError, match="trials has the wrong type"):
+        RunConfig.from_dict({**config.to_dict(), "trials": "3"})
+    with pytest.raises(ConfigError, match="preset must be one of"):
+        RunConfig(preset="nope")
