@@ -100,7 +100,8 @@ class Saboteur(Component):
                 return
         except (ProtocolError, KeyError):
             return
-        entry = list(msg["trials"][0])
+        entries = msg["trials"]
+        entry = list(entries[0])
         bad = {
             "random bytes": b"\x93\xff\x00garbage",
             "not msgpack map": msgpack.packb([1, 2, 3]),
