@@ -50,10 +50,25 @@ def run_on_zenoh(make: Callable[[Bus], Component], open_bus: Callable[[], Bus]) 
             abort = getattr(component, "abort", None)
             if abort is not None:
                 abort(str(exc))
+                _linger(bus, component, ABORT_GRACE)
             raise
         return component
     finally:
         bus.close()
+
+
+ABORT_GRACE = 3.0
+
+
+def _linger(bus: Bus, component: Component, seconds: float) -> None:
+    """Keep delivering until ``component`` has finished or ``seconds`` have passed, so
+    a last message is out before the session closes."""
+    deadline = time.monotonic() + seconds
+    while not component.finished and time.monotonic() < deadline:
+        try:
+            bus.dispatch(0.05)
+        except RunError:
+            pass
 
 
 def free_port() -> int:

@@ -201,8 +201,12 @@ class Orchestrator(Component):
         }
 
     def abort(self, reason: str) -> None:
-        """Tell every component the run is over because of ``reason``."""
+        """Tell every component the run is over because of ``reason``; ``finished``
+        once they have all left."""
+        self.running = False
+        self.stopping = time.monotonic()
         self.bus.publish(self.keys.control, encode("control", self.keys.run_id, cmd="abort", reason=reason))
+        self.finished = not self.present
 
 
 def write_outputs(out: Path, config: RunConfig, rows: list[Row], summary: dict[str, Any]) -> None:

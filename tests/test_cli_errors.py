@@ -1,0 +1,80 @@
+"""A user's mistake or a missing peer: one clear line, a non-zero exit, no hang."""
+
+from conftest import moomdp, one_line_error, spawn
+
+from moomdp.launch import free_port
+
+
+def test_unknown_flag_value():
+    done = moomdp("run", "--loopback", "--preset", "nope")
+    assert done.returncode == 2
+    assert "invalid choice: 'nope'" in one_line_error(done, done.stderr)
+
+
+def test_unknown_flag():
+    done = moomdp("agent", "--agent", "miner-0", "--frobnicate")
+    assert done.returncode == 2
+    assert "unrecognized arguments: --frobnicate" in one_line_error(done, done.stderr)
+
+
+def test_out_of_range_value():
+    done = moomdp("run", "--loopback", "--trials", "0")
+    assert done.returncode == 1
+    assert one_line_error(done, done.stderr) == "moomdp run: error: trials must be at least 1"
+
+
+def test_unreachable_endpoint():
+    done = moomdp("agent", "--agent", "miner-0", "--connect", f"tcp/127.0.0.1:{free_port()}", timeout=60)
+    assert done.returncode == 1
+    assert "cannot open a Zenoh session: Unable to connect" in one_line_error(done, done.stderr)
+
+
+def test_broken_zenoh_config(tmp_path):
+    bad = tmp_path / "bad.json5"
+    bad.write_text("{ mode: ")
+    done = moomdp("env-server", "--zenoh-config", str(bad))
+    assert done.returncode == 1
+    assert f"invalid Zenoh configuration in {bad}" in one_line_error(done, done.stderr)
+
+
+def test_no_orchestrator(router):
+    done = moomdp("env-server", "--connect", router, "--run-id", "lonely", "--timeout", "1.5")
+    assert done.returncode == 1
+    assert "no run configuration on moomdp/lonely/config after 1.5 s" in one_line_error(done, done.stderr)
+
+
+def test_missing_component_is_named(router, tmp_path):
+    common = ["--run-id", "r", "--connect", router, "--timeout", "3"]
+    orch = spawn("orchestrator", *common, "--trials", "1", "--out", str(tmp_path))
+    others = [
+        spawn("env-server", *common),
+        spawn("agent", "--agent", "miner-0", *common),
+        spawn("agent", "--agent", "miner-2", *common),
+    ]
+    _, err = orch.communicate(timeout=60)
+    assert orch.returncode == 1
+    assert "waiting for miner-1 (agent) to join run r" in one_line_error(orch, err)
+    for proc in others:
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 1 and "aborted the run" in one_line_error(proc, err)
+
+
+def test_agent_id_not_in_the_run(router, tmp_path):
+    common = ["--run-id", "r", "--connect", router, "--timeout", "3"]
+    orch = spawn("orchestrator", *common, "--trials", "1", "--out", str(tmp_path))
+    done = moomdp("agent", "--agent", "miner-5", *common)
+    assert done.returncode == 1
+    assert "agent id miner-5 is not in run r (its agents are miner-0, miner-1, miner-2)" in one_line_error(
+        done, done.stderr
+    )
+    orch.communicate(timeout=60)
+
+
+def test_plot_of_something_else(tmp_path):
+    bad = tmp_path / "x.csv"
+    bad.write_text("a,b\n1,2\n")
+    done = moomdp("plot", str(bad), "-o", str(tmp_path / "x.png"))
+    assert done.returncode == 1
+    assert "is not a results.csv" in one_line_error(done, done.stderr)
+    missing = moomdp("plot", str(tmp_path / "nope.csv"))
+    assert missing.returncode == 1 and "No such file" in one_line_error(missing, missing.stderr)

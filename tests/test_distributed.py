@@ -1,0 +1,106 @@
+"""Separate OS processes over a real Zenoh router on 127.0.0.1: the same numbers as
+loopback, whichever way the components are started, even under a flood of garbage."""
+
+import os
+import random
+import signal
+import time
+
+import pytest
+from conftest import SMALL, moomdp, one_line_error, spawn
+
+from moomdp.protocol import Keys, encode
+from moomdp.zenoh_bus import ZenohBus, zenoh_config
+
+
+@pytest.fixture(scope="module")
+def loopback_csv(tmp_path_factory):
+    out = tmp_path_factory.mktemp("loopback")
+    done = moomdp("run", "--loopback", *SMALL, "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    return (out / "results.csv").read_text()
+
+
+def test_run_as_processes_matches_loopback(tmp_path, loopback_csv):
+    done = moomdp("run", *SMALL, "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "results.csv").read_text() == loopback_csv
+    assert "discounted return" in done.stdout
+    assert (tmp_path / "learning_curves.png").stat().st_size > 10_000
+
+
+def garbage(endpoint, run_id, seconds):
+    """Publish malformed messages on every key of the run for ``seconds``."""
+    keys = Keys(run_id)
+    targets = [
+        keys.state,
+        keys.action("miner-0"),
+        keys.action("miner-1"),
+        keys.episodes,
+        keys.result,
+        keys.config,
+        keys.ready,
+        keys.control,
+    ]
+    rng = random.Random(0)
+    bus = ZenohBus(zenoh_config("client", [endpoint]))
+    sent = 0
+    try:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            for key in targets:
+                bus.publish(key, rng.randbytes(rng.randrange(1, 64)))
+                bus.publish(
+                    key,
+                    encode(
+                        key.rsplit("/", 2)[-1] if "action" not in key else "action",
+                        "run",
+                        tick=-1,
+                        trials=[[0, 0, 0, 0, 0]],
+                    ),
+                )
+                sent += 2
+            time.sleep(0.001)
+    finally:
+        bus.close()
+    return sent
+
+
+@pytest.mark.parametrize("order", ["orchestrator-first", "orchestrator-last"])
+def test_components_started_by_hand_in_any_order_match_loopback(router, tmp_path, loopback_csv, order):
+    common = ["--run-id", "run", "--connect", router]
+    parts = {
+        "orchestrator": ["orchestrator", *common, *SMALL, "--out", str(tmp_path)],
+        "env-server": ["env-server", *common],
+        **{f"miner-{i}": ["agent", "--agent", f"miner-{i}", *common] for i in range(3)},
+    }
+    names = sorted(parts)
+    random.Random(order).shuffle(names)
+    names.remove("orchestrator")
+    names.insert(0 if order == "orchestrator-first" else len(names), "orchestrator")
+    procs = {}
+    for name in names:
+        procs[name] = spawn(*parts[name])
+        time.sleep(0.3)
+    sent = garbage(router, "run", 2.0)
+    for name, proc in procs.items():
+        out, err = proc.communicate(timeout=120)
+        assert proc.returncode == 0, (name, err)
+    assert sent > 1000
+    assert (tmp_path / "results.csv").read_text() == loopback_csv
+
+
+def test_a_killed_agent_stops_the_run_with_its_name(router, tmp_path):
+    common = ["--run-id", "run", "--connect", router]
+    orch = spawn("orchestrator", *common, "--trials", "1", "--episodes", "100000", "--out", str(tmp_path))
+    others = [spawn("env-server", *common)]
+    others += [spawn("agent", "--agent", f"miner-{i}", *common) for i in range(3)]
+    time.sleep(4)
+    os.kill(others[2].pid, signal.SIGKILL)
+    _, err = orch.communicate(timeout=30)
+    assert orch.returncode == 1
+    assert "miner-1 (agent) left the run before it ended" in one_line_error(orch, err)
+    for proc in others[:2] + others[3:]:
+        _, err = proc.communicate(timeout=30)
+        assert proc.returncode == 1
+        assert "aborted the run: miner-1 (agent) left" in one_line_error(proc, err)
