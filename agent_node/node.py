@@ -16,10 +16,6 @@ from moomdp.goldmine import Goldmine
 from moomdp.protocol import ProtocolError, decode, encode, field
 
 
-def _contains(valid: frozenset, row: object) -> bool:
-    return isinstance(row, tuple) and row in valid
-
-
 class AgentNode(Participant):
     """Agent ``agent_id`` (``miner-<i>``) of run ``run_id``."""
 
@@ -40,11 +36,15 @@ class AgentNode(Participant):
                 f"agent id {self.ident} is not in run {config.run_id} "
                 f"(its agents are {', '.join(config.agent_ids)})"
             )
-        # The exact rows a valid state can hold, per class and object id: a received
-        # object is checked with one set lookup.
+        # Every row a valid state can hold, per class and object id, mapped to a small
+        # integer code of its attribute values (codes sort like the values): one lookup
+        # checks a received object, strips its id and makes κ's key a tuple of ints.
         counts = {"miner": config.spec.miners, "gold": config.spec.gold}
         self.valid_rows = {
-            c.name: [frozenset((i, *v) for v in c.object_states()) for i in range(counts[c.name])]
+            c.name: [
+                {(i, *v): code for code, v in enumerate(sorted(c.object_states()))}
+                for i in range(counts[c.name])
+            ]
             for c in Goldmine(config.spec).dynamic_classes
         }
 
@@ -103,9 +103,12 @@ class AgentNode(Participant):
         if not agent.expects(episode, step):
             raise ProtocolError("step out of sequence")
         state = {}
-        for name, valid in self.valid_rows.items():
+        for name, tables in self.valid_rows.items():
             rows = objects.get(name)
-            if not isinstance(rows, tuple) or len(rows) != len(valid) or not all(map(_contains, valid, rows)):
+            if not isinstance(rows, tuple) or len(rows) != len(tables):
                 raise ProtocolError(f"bad {name} objects")
-            state[name] = [r[1:] for r in rows]
+            try:
+                state[name] = list(map(dict.__getitem__, tables, rows))
+            except (KeyError, TypeError):
+                raise ProtocolError(f"bad {name} objects") from None
         return trial, episode, step, evaluation, reward, done, state

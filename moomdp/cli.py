@@ -107,7 +107,7 @@ def parser() -> argparse.ArgumentParser:
     return top
 
 
-def _config(args: argparse.Namespace) -> RunConfig:
+def config_from_args(args: argparse.Namespace) -> RunConfig:
     return RunConfig(**{name: getattr(args, name) for name, *_ in EXPERIMENT_FLAGS.values()})
 
 
@@ -154,7 +154,7 @@ def _progress(config: RunConfig):
 
 
 def _cmd_run(args: argparse.Namespace) -> None:
-    config = _config(args)
+    config = config_from_args(args)
     if args.loopback:
         from moomdp.launch import run_loopback
         from orchestrator.orchestrator import write_outputs
@@ -176,7 +176,7 @@ def _cmd_orchestrator(args: argparse.Namespace) -> None:
     from moomdp.launch import run_on_zenoh
     from orchestrator.orchestrator import Orchestrator, write_outputs
 
-    config = _config(args)
+    config = config_from_args(args)
     with _progress(config) as bar:
         orch = run_on_zenoh(lambda bus: Orchestrator(bus, config, args.timeout, bar), _open_bus(args))
     write_outputs(args.out, config, orch.rows, orch.summary())

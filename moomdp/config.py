@@ -28,7 +28,7 @@ class RunConfig:
     """Learner: ``dooq`` (abstract states) or ``dql`` (full concrete state)."""
     trials: int = 5
     """Independent trials; trial i has its own base state and generators."""
-    episodes: int = 1000
+    episodes: int = 300
     """Learning episodes per trial."""
     eval_every: int = 100
     """A greedy evaluation episode after every this many learning episodes."""

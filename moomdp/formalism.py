@@ -125,25 +125,25 @@ class MOOMDP:
 
 
 def abstract_state(
-    state: Mapping[str, Sequence[Sequence[int]]],
+    state: Mapping[str, Sequence[Hashable]],
     agent_class: str,
     agent: int,
     key_classes: Sequence[str],
     abstracted: frozenset[str],
-) -> Hashable:
-    """κ(s, z): agent ``agent``'s abstract state as a hashable key.
+) -> tuple:
+    """κ(s, z): agent ``agent``'s abstract state as a flat hashable key.
 
-    The agent keeps its identity and own attributes; objects of the abstracted
-    classes become a multiset (a sorted tuple) of their attribute values; objects of
-    other classes keep their ids (their order). With ``abstracted`` empty this is the
-    full concrete state, seen from the agent.
+    ``state`` maps each class to its object states in id order; an object state is
+    any hashable, ordered value (an attribute tuple, or an integer code of one). The
+    agent keeps its identity and own object state; objects of the abstracted classes
+    become a multiset (sorted); objects of other classes keep their ids (their order).
+    With ``abstracted`` empty this is the full concrete state, seen from the agent.
+    Every class has a fixed object count, so the flat key is unambiguous.
     """
-    own = state[agent_class][agent]
-    parts: list[Hashable] = [tuple(own)]
+    key = [state[agent_class][agent]]
     for name in key_classes:
         objs = state[name]
         if name == agent_class:
             objs = [*objs[:agent], *objs[agent + 1 :]]
-        values = [tuple(o) for o in objs]
-        parts.append(tuple(sorted(values)) if name in abstracted else tuple(values))
-    return tuple(parts)
+        key += sorted(objs) if name in abstracted else objs
+    return tuple(key)

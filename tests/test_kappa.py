@@ -24,7 +24,7 @@ def test_dooq_key_keeps_the_agent_itself():
     assert key("dooq", 0, S) != key("dooq", 0, SELF_MOVED)
     # miner 1 sees the same objects but is somewhere else
     assert key("dooq", 1, S) != key("dooq", 0, S)
-    assert key("dooq", 0, S) == ((0, 0), ((1, 2), (3, 3)), ((-1, -1), (1, 1), (2, 0), (4, 4)))
+    assert key("dooq", 0, S) == ((0, 0), (1, 2), (3, 3), (-1, -1), (1, 1), (2, 0), (4, 4))
 
 
 def test_dooq_two_miners_swapping_places_look_alike_to_the_third():
@@ -37,4 +37,4 @@ def test_dooq_two_miners_swapping_places_look_alike_to_the_third():
 def test_dql_key_is_the_full_concrete_state():
     assert key("dql", 0, S) != key("dql", 0, OTHERS_SWAPPED)
     assert key("dql", 0, S) != key("dql", 0, GOLD_PERMUTED)
-    assert key("dql", 0, S) == ((0, 0), ((1, 2), (3, 3)), ((1, 1), (4, 4), (-1, -1), (2, 0)))
+    assert key("dql", 0, S) == ((0, 0), (1, 2), (3, 3), (1, 1), (4, 4), (-1, -1), (2, 0))
