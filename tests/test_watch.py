@@ -23,7 +23,7 @@ def test_frame_shows_the_grid_step_episode_and_rewards():
         ".",
         ".",
         "*",
-    ]  # y = 4 on top: miners 0, 1 at (0, 4), gold at (4, 4)
+    ]  # y = 4 on top: miners 0, 1, then gold at x = 4
     assert grid[2].split() == [".", ".", "*", ".", "."]  # y = 2
     assert grid[4].split() == [".", ".", ".", "2", "."]  # y = 0
     assert lines[-1].split() == ["11", "30", "500.0", "120.50"]
