@@ -12,7 +12,6 @@ from moomdp.agent import LearningAgent
 from moomdp.bus import Bus
 from moomdp.component import Participant, RunError
 from moomdp.config import RunConfig
-from moomdp.goldmine import Goldmine
 from moomdp.protocol import ProtocolError, decode, encode, field
 
 
@@ -36,17 +35,7 @@ class AgentNode(Participant):
                 f"agent id {self.ident} is not in run {config.run_id} "
                 f"(its agents are {', '.join(config.agent_ids)})"
             )
-        # Every row a valid state can hold, per class and object id, mapped to a small
-        # integer code of its attribute values (codes sort like the values): one lookup
-        # checks a received object, strips its id and makes κ's key a tuple of ints.
-        counts = {"miner": config.spec.miners, "gold": config.spec.gold}
-        self.valid_rows = {
-            c.name: [
-                {(i, *v): code for code, v in enumerate(sorted(c.object_states()))}
-                for i in range(counts[c.name])
-            ]
-            for c in Goldmine(config.spec).dynamic_classes
-        }
+        self.codec = LearningAgent.codec(config)
 
     def release(self, trials: Sequence[int]) -> None:
         for trial in trials:
@@ -92,23 +81,13 @@ class AgentNode(Participant):
             and isinstance(evaluation, bool)
             and isinstance(reward, float)
             and done in (0, 1, 2)
-            and isinstance(objects, dict)
         ):
             raise ProtocolError("bad state entry")
         if not 0 <= trial < config.trials or trial in self.released:
             raise ProtocolError("unknown or finished trial")
         agent = self.agents.get(trial)
         if agent is None:
-            agent = self.agents[trial] = LearningAgent(config, self.ident, trial)
+            agent = self.agents[trial] = LearningAgent(config, self.ident, trial, self.codec)
         if not agent.expects(episode, step):
             raise ProtocolError("step out of sequence")
-        state = {}
-        for name, tables in self.valid_rows.items():
-            rows = objects.get(name)
-            if not isinstance(rows, tuple) or len(rows) != len(tables):
-                raise ProtocolError(f"bad {name} objects")
-            try:
-                state[name] = list(map(dict.__getitem__, tables, rows))
-            except (KeyError, TypeError):
-                raise ProtocolError(f"bad {name} objects") from None
-        return trial, episode, step, evaluation, reward, done, state
+        return trial, episode, step, evaluation, reward, done, self.codec.decode(objects)

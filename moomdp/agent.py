@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Hashable, Mapping, Sequence
 
+from moomdp.codec import StateCodec
 from moomdp.config import RunConfig
 from moomdp.dooq import DOOQ
 from moomdp.formalism import abstract_state
+from moomdp.goldmine import Goldmine
 from moomdp.protocol import NO_ACTION, RUNNING, TERMINAL
 from moomdp.seeding import generator
 
@@ -24,9 +26,10 @@ class LearningAgent:
     (s̃_{k-1}, a_{k-1}, r_{k-1}, s̃_k) in learning episodes, then picks a_k.
     """
 
-    def __init__(self, config: RunConfig, agent_id: str, trial: int) -> None:
+    def __init__(self, config: RunConfig, agent_id: str, trial: int, codec: StateCodec) -> None:
         self.index = config.agent_ids.index(agent_id)
         self.abstracted = ABSTRACTED[config.algorithm]
+        self.pack = codec.pack
         self.learner = DOOQ(
             config.spec.n_actions,
             generator(config.seed, trial, agent_id),
@@ -44,8 +47,15 @@ class LearningAgent:
             return episode > self.episode
         return episode == self.episode and step == self.step + 1
 
-    def key(self, state: Mapping[str, Sequence[Sequence[int]]]) -> Hashable:
-        return abstract_state(state, "miner", self.index, KEY_CLASSES, self.abstracted)
+    @staticmethod
+    def codec(config: RunConfig) -> StateCodec:
+        """The codec of the objects an agent of ``config`` receives."""
+        spec = config.spec
+        return StateCodec(Goldmine(spec).dynamic_classes, {"miner": spec.miners, "gold": spec.gold})
+
+    def key(self, state: Mapping[str, Sequence[int]]) -> int:
+        """κ(s, z) of a state in object codes, packed into one int."""
+        return self.pack(abstract_state(state, "miner", self.index, KEY_CLASSES, self.abstracted))
 
     def observe(
         self,
@@ -54,7 +64,7 @@ class LearningAgent:
         evaluation: bool,
         reward: float,
         done: int,
-        state: Mapping[str, Sequence[Sequence[int]]],
+        state: Mapping[str, Sequence[int]],
     ) -> int:
         """Learn from the last transition and return this step's action (or
         ``NO_ACTION`` once the episode is over)."""

@@ -20,8 +20,11 @@ from typing import Any
 Key = Hashable
 
 
+UNSEEN = -1.0  # Q >= 0 always (Assumption 2): a negative value marks an entry never updated
+
+
 class DOOQ:
-    """Sparse DOO-Q table holding only the (state, action) entries it has updated.
+    """Sparse DOO-Q table: a row per visited state, counting the entries updated.
 
     Args:
         n_actions: the agent's own actions are ``range(n_actions)``.
@@ -35,16 +38,12 @@ class DOOQ:
         self.rng = rng
         self.gamma = gamma
         self.epsilon = epsilon
-        self.q: dict[tuple[Key, int], float] = {}
-        # max_a Q(s, a) and pi(s), kept beside Q: Eq. 1 never lowers a value, so the
-        # running maximum is exact and the bootstrap never scans the actions.
-        self.vmax: dict[Key, float] = {}
+        # s -> [Q(s, a) for each a] + [max_a Q(s, a)]. Eq. 1 never lowers a value, so
+        # the running maximum is exact and the bootstrap never scans the actions.
+        self.table: dict[Key, list[float]] = {}
         self.policy: dict[Key, int] = {}
-
-    @property
-    def entries(self) -> int:
+        self.entries = 0
         """Number of stored (state, action) values."""
-        return len(self.q)
 
     def act(self, key: Key, explore: bool) -> int:
         """Epsilon-greedy when ``explore``, else the greedy action of Eq. 2."""
@@ -56,23 +55,44 @@ class DOOQ:
 
     def update(self, key: Key, action: int, reward: float, next_key: Key | None) -> None:
         """Eq. 1 and Eq. 2 for one transition; ``next_key`` None means s' is terminal."""
-        target = reward if next_key is None else reward + self.gamma * self.vmax.get(next_key, 0.0)
-        entry = (key, action)
-        self.q[entry] = max(self.q.get(entry, 0.0), target)
-        if target > self.vmax.get(key, 0.0):
-            self.vmax[key] = target
+        target = reward
+        if next_key is not None:
+            following = self.table.get(next_key)
+            if following is not None:
+                target += self.gamma * following[-1]
+        row = self.table.get(key)
+        if row is None:
+            row = self.table[key] = [UNSEEN] * self.n_actions + [0.0]
+        if row[action] < 0:
+            self.entries += 1
+            row[action] = max(0.0, target)
+        elif target > row[action]:
+            row[action] = target
+        if target > row[-1]:
+            row[-1] = target
             self.policy[key] = action
+
+    def values(self) -> dict[tuple[Key, int], float]:
+        """Every stored Q(s, a), for inspection."""
+        return {(s, a): v for s, row in self.table.items() for a, v in enumerate(row[:-1]) if v >= 0}
+
+    def max_value(self, key: Key) -> float:
+        """max_a Q(s, a) (0 for a state never updated)."""
+        row = self.table.get(key)
+        return 0.0 if row is None else row[-1]
 
     def snapshot(self) -> dict[str, Any]:
         """Everything needed to resume this learner exactly (plain, picklable data)."""
         return {
-            "q": dict(self.q),
-            "vmax": dict(self.vmax),
+            "table": {s: list(row) for s, row in self.table.items()},
             "policy": dict(self.policy),
+            "entries": self.entries,
             "rng": self.rng.getstate(),
         }
 
     def restore(self, snap: dict[str, Any]) -> None:
         """Inverse of :meth:`snapshot`."""
-        self.q, self.vmax, self.policy = dict(snap["q"]), dict(snap["vmax"]), dict(snap["policy"])
+        self.table = {s: list(row) for s, row in snap["table"].items()}
+        self.policy = dict(snap["policy"])
+        self.entries = snap["entries"]
         self.rng.setstate(snap["rng"])

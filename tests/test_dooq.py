@@ -10,20 +10,20 @@ from moomdp.dooq import DOOQ
 def test_eq1_eq2_hand_computed_sequence():
     q = DOOQ(5, random.Random(0), gamma=0.9, epsilon=0.1)
     q.update("s1", 2, 0.0, "s2")  # 0 + 0.9 * 0 = 0: stored, max not raised
-    assert q.q == {("s1", 2): 0.0} and "s1" not in q.policy
+    assert q.values() == {("s1", 2): 0.0} and "s1" not in q.policy
     q.update("s2", 4, 100.0, None)  # terminal: target = r
-    assert q.q[("s2", 4)] == 100.0 and q.policy["s2"] == 4
+    assert q.values()[("s2", 4)] == 100.0 and q.policy["s2"] == 4
     q.update("s1", 2, 0.0, "s2")  # 0 + 0.9 * 100 = 90 raises max Q(s1) -> pi(s1) = 2
-    assert q.q[("s1", 2)] == 90.0 and q.policy["s1"] == 2
+    assert q.values()[("s1", 2)] == 90.0 and q.policy["s1"] == 2
     q.update("s1", 3, 50.0, None)  # 50 < 90: stored, pi unchanged
-    assert q.q[("s1", 3)] == 50.0 and q.policy["s1"] == 2
+    assert q.values()[("s1", 3)] == 50.0 and q.policy["s1"] == 2
     q.update("s1", 3, 0.0, "s2")  # 90 ties the max: not raised, pi unchanged
-    assert q.q[("s1", 3)] == 90.0 and q.policy["s1"] == 2
+    assert q.values()[("s1", 3)] == 90.0 and q.policy["s1"] == 2
     q.update("s1", 1, 100.0, "s2")  # 100 + 90 = 190 raises the max -> pi(s1) = 1
-    assert q.q[("s1", 1)] == 190.0 and q.policy["s1"] == 1
+    assert q.values()[("s1", 1)] == 190.0 and q.policy["s1"] == 1
     q.update("s1", 1, 0.0, None)  # optimistic: a lower target never lowers Q
-    assert q.q[("s1", 1)] == 190.0
-    assert q.vmax == {"s1": 190.0, "s2": 100.0}
+    assert q.values()[("s1", 1)] == 190.0
+    assert (q.max_value("s1"), q.max_value("s2"), q.max_value("s3")) == (190.0, 100.0, 0.0)
     assert q.entries == 4
 
 
@@ -55,7 +55,7 @@ def test_snapshot_restore_resumes_exactly():
     b = DOOQ(5, random.Random(99))
     b.restore(snap)
     assert [a.act("x", True) for _ in range(20)] == [b.act("x", True) for _ in range(20)]
-    assert b.q == a.q and b.policy == a.policy
+    assert b.values() == a.values() and b.policy == a.policy and b.entries == a.entries == 1
 
 
 # The climbing game (Claus & Boutilier 1998), shifted by +30 so rewards are >= 0.

@@ -1,17 +1,23 @@
 """κ(s, z): what DOO-Q and DQL agents see of a concrete state."""
 
+import pytest
+
 from moomdp.agent import LearningAgent
 from moomdp.config import RunConfig
+from moomdp.formalism import abstract_state
+from moomdp.protocol import ProtocolError
 
 
 def key(algorithm, miner, s):
-    agent = LearningAgent(RunConfig(algorithm=algorithm), f"miner-{miner}", trial=0)
-    return agent.key(s)
+    config = RunConfig(algorithm=algorithm)
+    codec = LearningAgent.codec(config)
+    agent = LearningAgent(config, f"miner-{miner}", 0, codec)
+    return agent.key(codec.encode(s))
 
 
-S = {"miner": [(0, 0), (1, 2), (3, 3)], "gold": [(1, 1), (4, 4), (-1, -1), (2, 0)]}
+S = {"miner": [(0, 0), (1, 2), (3, 3)], "gold": [(1, 1), (4, 4), (-1, -1), (2, 0), (2, 0), (0, 3)]}
 OTHERS_SWAPPED = {"miner": [(0, 0), (3, 3), (1, 2)], "gold": S["gold"]}
-GOLD_PERMUTED = {"miner": S["miner"], "gold": [(2, 0), (-1, -1), (1, 1), (4, 4)]}
+GOLD_PERMUTED = {"miner": S["miner"], "gold": [(2, 0), (-1, -1), (1, 1), (0, 3), (4, 4), (2, 0)]}
 SELF_MOVED = {"miner": [(0, 1), (1, 2), (3, 3)], "gold": S["gold"]}
 
 
@@ -22,9 +28,7 @@ def test_dooq_key_ignores_who_the_others_are():
 
 def test_dooq_key_keeps_the_agent_itself():
     assert key("dooq", 0, S) != key("dooq", 0, SELF_MOVED)
-    # miner 1 sees the same objects but is somewhere else
-    assert key("dooq", 1, S) != key("dooq", 0, S)
-    assert key("dooq", 0, S) == ((0, 0), (1, 2), (3, 3), (-1, -1), (1, 1), (2, 0), (4, 4))
+    assert key("dooq", 1, S) != key("dooq", 0, S)  # same objects, another place
 
 
 def test_dooq_two_miners_swapping_places_look_alike_to_the_third():
@@ -37,4 +41,38 @@ def test_dooq_two_miners_swapping_places_look_alike_to_the_third():
 def test_dql_key_is_the_full_concrete_state():
     assert key("dql", 0, S) != key("dql", 0, OTHERS_SWAPPED)
     assert key("dql", 0, S) != key("dql", 0, GOLD_PERMUTED)
-    assert key("dql", 0, S) == ((0, 0), (1, 2), (3, 3), (1, 1), (4, 4), (-1, -1), (2, 0))
+
+
+def test_kappa_of_the_formalism():
+    abstracted = abstract_state(S, "miner", 1, ("miner", "gold"), frozenset({"miner", "gold"}))
+    assert abstracted == ((1, 2), (0, 0), (3, 3), (-1, -1), (0, 3), (1, 1), (2, 0), (2, 0), (4, 4))
+    full = abstract_state(S, "miner", 1, ("miner", "gold"), frozenset())
+    assert full == ((1, 2), (0, 0), (3, 3), *S["gold"])
+
+
+def test_distinct_abstract_states_get_distinct_keys():
+    # every placement of miner 0 with the others fixed: 25 cells, 25 keys
+    keys = {
+        key("dooq", 0, {"miner": [(x, y), (1, 2), (3, 3)], "gold": S["gold"]})
+        for x in range(5)
+        for y in range(5)
+    }
+    assert len(keys) == 25
+
+
+def test_codec_rejects_malformed_objects():
+    codec = LearningAgent.codec(RunConfig())
+    good = {"miner": ((0, 0, 0), (1, 1, 2), (2, 3, 3)), "gold": tuple((i, 1, 1) for i in range(6))}
+    assert codec.decode(good) == codec.encode({"miner": S["miner"], "gold": [(1, 1)] * 6})
+    bad = [
+        {**good, "miner": good["miner"][:2]},  # an object missing
+        {**good, "miner": ((0, 0, 0), (2, 1, 2), (1, 3, 3))},  # ids out of order
+        {**good, "miner": ((0, 5, 0), (1, 1, 2), (2, 3, 3))},  # off the grid
+        {**good, "miner": ((0, -1, -1), (1, 1, 2), (2, 3, 3))},  # miners are never "collected"
+        {**good, "gold": [[0, 1]]},  # wrong shape and type
+        {"miner": good["miner"]},  # a class missing
+        [1, 2],
+    ]
+    for objects in bad:
+        with pytest.raises(ProtocolError):
+            codec.decode(objects)
