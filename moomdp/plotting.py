@@ -37,36 +37,30 @@ def reference_curves() -> dict[str, dict[str, list[tuple[int, float, float, int]
     return out
 
 
+def _curve(ax, points, label: str, color, dashed: bool, floor: float):
+    """One mean curve with its shaded 95% CI (clipped at ``floor`` for log axes)."""
+    ep, mean, ci, _ = zip(*points)
+    (line,) = ax.plot(ep, mean, linestyle="--" if dashed else "-", color=color, label=label)
+    low = [max(m - c, floor) for m, c in zip(mean, ci)]
+    high = [m + c for m, c in zip(mean, ci)]
+    ax.fill_between(ep, low, high, color=line.get_color(), alpha=0.1 if dashed else 0.25)
+    return line.get_color()
+
+
 def plot_curves(rows: Iterable[Row], path: Path, reference: bool = False) -> None:
     """Write the two panels side by side to ``path`` (PNG)."""
     rows = list(rows)
     ref = reference_curves() if reference else {}
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
     for ax, (metric, _, label) in zip(axes, PANELS):
-        colors = {}
-        for alg, points in sorted(curves(rows, metric).items()):
-            ep, mean, ci, _ = zip(*points)
-            (line,) = ax.plot(ep, mean, label=f"{alg} (this run)")
-            colors[alg] = line.get_color()
-            ax.fill_between(
-                ep,
-                [m - c for m, c in zip(mean, ci)],
-                [m + c for m, c in zip(mean, ci)],
-                color=line.get_color(),
-                alpha=0.25,
-            )
+        floor = 1.0 if metric == "steps" else float("-inf")  # steps are on a log axis
+        colors = {
+            alg: _curve(ax, points, f"{alg} (this run)", None, False, floor)
+            for alg, points in sorted(curves(rows, metric).items())
+        }
         for alg, points in sorted(ref.get(metric, {}).items()):
-            if colors and alg not in colors:
-                continue
-            ep, mean, ci, _ = zip(*points)
-            ax.plot(ep, mean, linestyle="--", color=colors.get(alg), label=f"{alg} (BRACIS 2016)")
-            ax.fill_between(
-                ep,
-                [m - c for m, c in zip(mean, ci)],
-                [m + c for m, c in zip(mean, ci)],
-                color=colors.get(alg, "gray"),
-                alpha=0.1,
-            )
+            if not colors or alg in colors:
+                _curve(ax, points, f"{alg} (BRACIS 2016)", colors.get(alg), True, floor)
         ax.set_xlabel("learning episodes")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
