@@ -19,8 +19,12 @@ EXPERIMENT_FLAGS = {
     "--episodes": ("episodes", int, "learning episodes per trial"),
     "--eval-every": ("eval_every", int, "a greedy evaluation episode after every N learning episodes"),
     "--eval-cap": ("eval_cap", int, "step cap of an evaluation episode"),
+    "--learn-cap": ("learn_cap", int, "step cap of a learning episode (0: none)"),
     "--seed": ("seed", int, "run seed"),
     "--preset": ("preset", str, f"Goldmine map: {', '.join(PRESETS)}"),
+    "--grid": ("grid", int, "side of the square grid"),
+    "--miners": ("miners", int, "miners, one agent node each"),
+    "--gold": ("gold", int, "gold pieces"),
     "--parallel-trials": ("parallel_trials", int, "trials stepped together (0: all); results do not change"),
     "--time-limit": ("time_limit", float, "seconds per trial before it stops early (0: none)"),
 }

@@ -33,11 +33,19 @@ class RunConfig:
     eval_every: int = 100
     """A greedy evaluation episode after every this many learning episodes."""
     eval_cap: int = 500
-    """Step cap of an evaluation episode (learning episodes have none)."""
+    """Step cap of an evaluation episode."""
+    learn_cap: int = 0
+    """Step cap of a learning episode (0: none, as in the paper)."""
     seed: int = 0
     """Run seed; every generator derives from (seed, trial, component)."""
     preset: str = "paper"
     """Goldmine map: ``paper`` (4 inner walls, 5 actions) or ``bracis2016``."""
+    grid: int = 5
+    """Side of the square grid (the preset's inner walls stay where they are)."""
+    miners: int = 3
+    """Miners, hence agents."""
+    gold: int = 6
+    """Gold pieces."""
     parallel_trials: int = 0
     """Trials stepped together in one message (0: all); never changes the results."""
     time_limit: float = 0.0
@@ -53,9 +61,13 @@ class RunConfig:
             (self.algorithm in ALGORITHMS, f"algorithm must be one of {', '.join(ALGORITHMS)}"),
             (self.preset in PRESETS, f"preset must be one of {', '.join(PRESETS)}"),
             (self.trials >= 1, "trials must be at least 1"),
+            (5 <= self.grid <= 64, "grid must be between 5 and 64"),
+            (1 <= self.miners <= 64, "miners must be between 1 and 64"),
+            (1 <= self.gold <= 1024, "gold must be between 1 and 1024"),
             (self.episodes >= 1, "episodes must be at least 1"),
             (self.eval_every >= 1, "eval-every must be at least 1"),
             (self.eval_cap >= 1, "eval-cap must be at least 1"),
+            (self.learn_cap >= 0, "learn-cap must be non-negative"),
             (self.seed >= 0, "seed must be non-negative"),
             (self.parallel_trials >= 0, "parallel-trials must be non-negative"),
             (self.time_limit >= 0, "time-limit must be non-negative"),
@@ -68,7 +80,14 @@ class RunConfig:
 
     @cached_property
     def spec(self) -> GoldmineSpec:
-        return dataclasses.replace(GoldmineSpec.preset(self.preset), gamma=self.gamma)
+        return dataclasses.replace(
+            GoldmineSpec.preset(self.preset),
+            width=self.grid,
+            height=self.grid,
+            miners=self.miners,
+            gold=self.gold,
+            gamma=self.gamma,
+        )
 
     @property
     def batch(self) -> int:

@@ -14,6 +14,7 @@ abstracted classes for DOO-Q, the full concrete state for DQL).
 from __future__ import annotations
 
 import random
+import sys
 from collections.abc import Hashable
 from typing import Any
 
@@ -80,6 +81,14 @@ class DOOQ:
         """max_a Q(s, a) (0 for a state never updated)."""
         row = self.table.get(key)
         return 0.0 if row is None else row[-1]
+
+    def memory_bytes(self) -> int:
+        """Approximate bytes the table holds: dicts, keys, rows and stored values."""
+        size = sys.getsizeof(self.table) + sys.getsizeof(self.policy)
+        for key, row in self.table.items():
+            size += sys.getsizeof(key) + sys.getsizeof(row)
+            size += sum(sys.getsizeof(v) for v in row if v is not UNSEEN)
+        return size
 
     def snapshot(self) -> dict[str, Any]:
         """Everything needed to resume this learner exactly (plain, picklable data)."""

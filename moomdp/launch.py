@@ -91,9 +91,16 @@ def wait_for_port(port: int, timeout: float, proc: subprocess.Popen) -> None:
     raise RunError(f"the Zenoh router did not listen on 127.0.0.1:{port} within {timeout:g} s")
 
 
-def run_processes(config: RunConfig, out: Path, timeout: float, experiment_args: Sequence[str]) -> None:
+def run_processes(
+    config: RunConfig,
+    out: Path,
+    timeout: float,
+    experiment_args: Sequence[str],
+    started: Callable[[dict[str, subprocess.Popen]], None] | None = None,
+) -> None:
     """Start a router, the env server, one agent per miner and the orchestrator as
     separate processes on 127.0.0.1; wait for the orchestrator; stop them all.
+    ``started`` gets the processes by name once all are running (for measurements).
 
     Raises:
         RunError: a process failed (named), or a wait timed out.
@@ -111,6 +118,8 @@ def run_processes(config: RunConfig, out: Path, timeout: float, experiment_args:
         procs["orchestrator"] = subprocess.Popen(
             [*cli, "orchestrator", *bus_args, *experiment_args, "--out", str(out)]
         )
+        if started is not None:
+            started(procs)
         while procs["orchestrator"].poll() is None:
             for name, proc in procs.items():
                 if name != "orchestrator" and proc.poll() not in (None, 0):
@@ -119,8 +128,12 @@ def run_processes(config: RunConfig, out: Path, timeout: float, experiment_args:
         if procs["orchestrator"].returncode != 0:
             raise RunError(f"orchestrator exited with code {procs['orchestrator'].returncode}")
         for name, proc in procs.items():
-            if name != "router" and proc.wait(timeout) != 0:
-                raise RunError(f"{name} exited with code {proc.returncode}")
+            try:
+                code = 0 if name == "router" else proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                raise RunError(f"{name} did not exit within {timeout:g} s after the run ended") from None
+            if code != 0:
+                raise RunError(f"{name} exited with code {code}")
     finally:
         for proc in procs.values():
             if proc.poll() is None:

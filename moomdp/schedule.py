@@ -24,7 +24,7 @@ def trial_schedule(config: RunConfig) -> tuple[Episode, ...]:
     """Every trial's episodes, in order; an episode's number is its index here."""
     episodes = []
     for n in range(1, config.episodes + 1):
-        episodes.append(Episode(False, n - 1, 0))
+        episodes.append(Episode(False, n - 1, config.learn_cap))
         if n % config.eval_every == 0:
             episodes.append(Episode(True, n, config.eval_cap))
     return tuple(episodes)

@@ -76,3 +76,13 @@ def test_codec_rejects_malformed_objects():
     for objects in bad:
         with pytest.raises(ProtocolError):
             codec.decode(objects)
+
+
+def test_large_maps_pack_wide_codes():
+    config = RunConfig(grid=20, miners=12, gold=96)
+    codec = LearningAgent.codec(config)
+    agent = LearningAgent(config, "miner-0", 0, codec)
+    base = {"miner": [(19, 19)] * 12, "gold": [(-1, -1)] * 96}
+    moved = {"miner": [(19, 18)] + [(19, 19)] * 11, "gold": base["gold"]}
+    assert agent.key(codec.encode(base)) != agent.key(codec.encode(moved))
+    assert len(codec.codes["gold"]) == 21 * 21 > 256

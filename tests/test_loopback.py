@@ -200,3 +200,10 @@ def test_missing_component_times_out_naming_it():
     comps += [AgentNode(bus, "t", a) for a in config.agent_ids[:2]]
     with pytest.raises(RunError, match=r"waiting for miner-2 \(agent\) to join run t"):
         serve(bus, comps)
+
+
+def test_learning_cap_truncates_learning_episodes():
+    config = RunConfig(run_id="t", trials=1, episodes=20, eval_every=10, learn_cap=3, seed=1)
+    orch = run_loopback(config)
+    assert orch.episodes_done == 22
+    assert orch.env_steps - sum(r.steps for r in orch.rows) == 20 * 3  # every learning episode cut at 3

@@ -1,0 +1,239 @@
+"""Speed and memory, measured side by side in one run.
+
+    python benchmarks/bench.py [--quick] [--png scaling.png]
+
+1. the Zenoh round-trip floor: two processes ping-pong through a router on 127.0.0.1
+   with a payload the size of one K = 1 step message;
+2. the distributed step latency with K = 1 (one trial per message) and its ratio to
+   that floor;
+3. environment steps per second, loopback and distributed, K = 1 and K = 70, and the
+   distributed / loopback ratio;
+4. the peak RSS of every process of a distributed 5000-episode DOO-Q trial;
+5. scaling on loopback: steps/s and one agent's Q-table memory as the miners (3, 6,
+   12) and the grid (5, 10, 20, gold scaled with the area) grow; a table and a PNG.
+
+Ratios are what to read: the machine is shared, so absolute rates drift from run to
+run, but both sides of a ratio are measured in the same minute. Rates count env steps
+while the run runs (startup excluded). ``--quick`` shortens every part.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from moomdp.cli import EXPERIMENT_FLAGS
+from moomdp.config import RunConfig
+from moomdp.launch import free_port, run_loopback, run_processes, wait_for_port
+from moomdp.protocol import encode
+
+PING, PONG = "bench/ping", "bench/pong"
+
+
+def step_message_size() -> int:
+    objects = {"miner": [[i, 2, 3] for i in range(3)], "gold": [[i, 4, 4] for i in range(6)]}
+    return len(encode("state", "goldmine", tick=123456, trials=[[0, 1234, 56, False, 81.0, 0, objects]]))
+
+
+def pong(endpoint: str) -> None:
+    """The far end of the round trip: echo every ping until told to stop."""
+    from moomdp.zenoh_bus import ZenohBus, zenoh_config
+
+    bus = ZenohBus(zenoh_config("client", [endpoint]))
+    done = []
+    bus.subscribe(PING, lambda k, p: done.append(1) if p == b"stop" else bus.publish(PONG, p))
+    try:
+        while not done:
+            bus.dispatch(0.1)
+    finally:
+        bus.close()
+
+
+def round_trip_floor(n: int) -> tuple[float, int]:
+    """Median round trip (s) between two processes through a router, and the payload."""
+    from moomdp.zenoh_bus import ZenohBus, zenoh_config
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    cli = [sys.executable, "-m", "moomdp"]
+    router = subprocess.Popen([*cli, "router", "--listen", endpoint])
+    echo = None
+    try:
+        wait_for_port(int(endpoint.rsplit(":", 1)[1]), 10, router)
+        echo = subprocess.Popen([sys.executable, __file__, "--pong", endpoint])
+        bus = ZenohBus(zenoh_config("client", [endpoint]))
+        got: list[bytes] = []
+        bus.subscribe(PONG, lambda k, p: got.append(p))
+        payload = b"x" * step_message_size()
+        deadline = time.monotonic() + 10
+        while not got and time.monotonic() < deadline:  # until the echo is subscribed
+            bus.publish(PING, payload)
+            bus.dispatch(0.05)
+        times = []
+        for _ in range(n):
+            got.clear()
+            start = time.perf_counter()
+            bus.publish(PING, payload)
+            while not got:
+                bus.dispatch(1.0)
+            times.append(time.perf_counter() - start)
+        bus.publish(PING, b"stop")
+        bus.close()
+        return statistics.median(times), len(payload)
+    finally:
+        if echo is not None:
+            echo.wait(10)
+        router.terminate()
+        router.wait(10)
+
+
+def _args(config: RunConfig) -> list[str]:
+    return [a for flag, (name, *_) in EXPERIMENT_FLAGS.items() for a in (flag, str(getattr(config, name)))]
+
+
+def distributed(config: RunConfig, rss: dict[str, int] | None = None) -> dict:
+    """Run ``config`` as processes; return its summary (and fill ``rss``: peak KiB)."""
+    stop = threading.Event()
+
+    def watch(procs):
+        def poll():
+            while not stop.is_set():
+                for name, proc in procs.items():
+                    try:
+                        status = Path(f"/proc/{proc.pid}/status").read_text()
+                    except OSError:
+                        continue
+                    for line in status.splitlines():
+                        if line.startswith("VmHWM:"):
+                            rss[name] = max(rss.get(name, 0), int(line.split()[1]))
+                time.sleep(0.2)
+
+        threading.Thread(target=poll, daemon=True).start()
+
+    with tempfile.TemporaryDirectory() as out:
+        try:
+            run_processes(config, Path(out), 60.0, _args(config), watch if rss is not None else None)
+        finally:
+            stop.set()
+        return json.loads((Path(out) / "summary.json").read_text())
+
+
+def loopback(config: RunConfig) -> dict:
+    return run_loopback(config).summary()
+
+
+def scaling(episodes: int) -> list[tuple[str, int, int, int, float, float]]:
+    rows = []
+    for grid, miners in [(5, 3), (5, 6), (5, 12), (10, 3), (20, 3)]:
+        gold = 6 * (grid // 5) ** 2
+        config = RunConfig(
+            trials=1,
+            episodes=episodes,
+            eval_every=episodes,
+            learn_cap=500,
+            grid=grid,
+            miners=miners,
+            gold=gold,
+        )
+        orch_summary, memory = loopback_with_memory(config)
+        rows.append(
+            (
+                f"{grid}x{grid}",
+                miners,
+                gold,
+                orch_summary["env_steps"],
+                orch_summary["env_steps_per_second"],
+                memory / 2**20,
+            )
+        )
+    return rows
+
+
+def loopback_with_memory(config: RunConfig) -> tuple[dict, int]:
+    """Loopback run; also the Q-table bytes of miner-0 at the end of the trial."""
+    from agent_node.node import AgentNode
+
+    held = {}
+    release = AgentNode.release
+
+    def measuring_release(self, trials):
+        if self.ident == "miner-0":
+            for t in trials:
+                held[t] = self.agents[t].learner.memory_bytes()
+        release(self, trials)
+
+    AgentNode.release = measuring_release
+    try:
+        summary = loopback(config)
+    finally:
+        AgentNode.release = release
+    return summary, held[0]
+
+
+def plot_scaling(rows, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    labels = [f"{g}, {m} miners" for g, m, *_ in rows]
+    a.bar(labels, [r[4] for r in rows])
+    a.set_ylabel("env steps / s (loopback)")
+    b.bar(labels, [r[5] for r in rows], color="tab:orange")
+    b.set_ylabel("Q-table MiB (one agent)")
+    for ax in (a, b):
+        ax.tick_params(axis="x", rotation=30)
+    fig.suptitle("DOO-Q scaling with miners and grid size")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="short runs everywhere")
+    p.add_argument("--png", type=Path, default=Path("benchmarks/scaling.png"))
+    p.add_argument("--pong", metavar="ENDPOINT", help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.pong:
+        pong(args.pong)
+        return
+    quick = args.quick
+
+    floor, size = round_trip_floor(500 if quick else 3000)
+    print(f"1. Zenoh round-trip floor ({size}-byte payload, via a router): {floor * 1e3:.3f} ms median")
+
+    k1 = RunConfig(trials=1, episodes=30 if quick else 100)
+    dist1 = distributed(k1)
+    latency = dist1["run_seconds"] / dist1["env_steps"]
+    print(f"2. distributed step latency, K = 1: {latency * 1e3:.3f} ms = {latency / floor:.1f} x the floor")
+
+    print("3. env steps/s            loopback   distributed   distributed/loopback")
+    for k, config in ((1, k1), (70, RunConfig(trials=70, episodes=5 if quick else 20))):
+        loop = loopback(config)["env_steps_per_second"]
+        dist = dist1["env_steps_per_second"] if k == 1 else distributed(config)["env_steps_per_second"]
+        print(f"   K = {k:<3}             {loop:>10,.0f}  {dist:>12,.0f}   {dist / loop:>10.2f}", flush=True)
+
+    rss: dict[str, int] = {}
+    episodes = 500 if quick else 5000
+    distributed(RunConfig(trials=1, episodes=episodes), rss)
+    peaks = ", ".join(f"{name} {kib / 1024:.0f}" for name, kib in sorted(rss.items()))
+    print(f"4. peak RSS (MiB) of a {episodes}-episode DOO-Q trial: {peaks}")
+
+    rows = scaling(5 if quick else 20)
+    print("5. scaling (loopback, learning episodes capped at 500 steps)")
+    print("   grid    miners  gold   env steps   steps/s   Q-table MiB (miner-0)")
+    for grid, miners, gold, steps, rate, mib in rows:
+        print(f"   {grid:<7} {miners:>6} {gold:>5} {steps:>11,} {rate:>9,.0f} {mib:>12.1f}")
+    plot_scaling(rows, args.png)
+    print(f"   plot: {args.png}")
+
+
+if __name__ == "__main__":
+    main()
