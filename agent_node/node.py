@@ -1,7 +1,8 @@
-"""An agent node: one miner's learners (one per trial), fed only by ``state``.
+"""An agent node: one agent's learners (one per trial), fed by ``state``.
 
-It subscribes to ``config``, ``control`` and ``state``, never to ``action/**``:
-nothing it receives carries another agent's action.
+It subscribes to ``config``, ``control`` and ``state``, never to ``action/**``: nothing
+it receives carries another agent's action. A MAQL node, which must observe the joint
+action, also subscribes to ``joint``; no other node does.
 """
 
 from __future__ import annotations
@@ -12,11 +13,11 @@ from moomdp.agent import LearningAgent
 from moomdp.bus import Bus
 from moomdp.component import Participant, RunError
 from moomdp.config import RunConfig
-from moomdp.protocol import ProtocolError, decode, encode, field
+from moomdp.protocol import ProtocolError, decode, encode, field, int_row
 
 
 class AgentNode(Participant):
-    """Agent ``agent_id`` (``miner-<i>``) of run ``run_id``."""
+    """Agent ``agent_id`` (``miner-<i>``, or ``saql``) of run ``run_id``."""
 
     role = "agent"
 
@@ -26,6 +27,8 @@ class AgentNode(Participant):
         self.agents: dict[int, LearningAgent] = {}
         self.released: set[int] = set()
         self.last_tick = 0
+        self.joints: dict[int, tuple[int, int, tuple[int, ...]]] = {}  # trial -> (episode, step, u)
+        self.deferred: tuple[str, bytes] | None = None  # a state that came before its joint
         self.action_key = self.keys.action(agent_id)
         bus.subscribe(self.keys.state, self._on_state)
 
@@ -36,6 +39,9 @@ class AgentNode(Participant):
                 f"(its agents are {', '.join(config.agent_ids)})"
             )
         self.codec = LearningAgent.codec(config)
+        self.observes_joint = config.roles[config.agent_ids.index(self.ident)].observes_joint
+        if self.observes_joint:
+            self.bus.subscribe(self.keys.joint, self._on_joint)
 
     def release(self, trials: Sequence[int]) -> None:
         for trial in trials:
@@ -58,16 +64,41 @@ class AgentNode(Participant):
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
             return
+        joints = self.joints
+        if self.observes_joint and any(joints.get(e[0], ())[:2] != (e[1], e[2] - 1) for e in entries if e[2]):
+            self.deferred = (key, payload)  # u_{k-1} is still on its way
+            return
         self.last_tick = tick
         replies = []
         for trial, episode, step, evaluation, reward, done, state in entries:
             agent = self.agents[trial]
-            action = agent.observe(episode, step, evaluation, reward, done, state)
+            joint = joints[trial][2] if self.observes_joint and step else None
+            action = agent.observe(episode, step, evaluation, reward, done, state, joint)
             replies.append((trial, episode, step, action, agent.learner.entries))
         self.bus.publish(
             self.action_key,
             encode("action", self.keys.run_id, agent=self.ident, tick=tick, trials=replies),
         )
+
+    def _on_joint(self, key: str, payload: bytes) -> None:
+        spec = self.config.spec
+        try:
+            msg = decode(payload, "joint", self.keys.run_id)
+            entries = [int_row(e[:3], 3, "joint entry") + (e[3],) for e in field(msg, "trials", tuple)]
+            for _, _, _, joint in entries:
+                if len(int_row(joint, spec.miners, "joint action")) and not all(
+                    0 <= a < spec.n_actions for a in joint
+                ):
+                    raise ProtocolError("joint action out of range")
+        except (ProtocolError, TypeError, IndexError):
+            self.rejections.add(key, "bad joint message")
+            return
+        for trial, episode, step, joint in entries:
+            self.joints[trial] = (episode, step, joint)
+        if self.deferred is not None:
+            state_key, state_payload = self.deferred
+            self.deferred = None
+            self._on_state(state_key, state_payload)
 
     def _parse(self, entry: object, config: RunConfig) -> tuple:
         """Validate one state entry; return it with the objects as id-less rows."""

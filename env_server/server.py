@@ -39,8 +39,10 @@ class EnvServer(Participant):
 
     def configure(self, config: RunConfig) -> None:
         self.domain = Goldmine(config.spec)
+        self.roles = config.roles
         self.agents = config.agent_ids
-        self.n_actions = config.spec.n_actions
+        self.action_range = {r.id: r.n_actions for r in config.roles}
+        self.publish_joint = any(r.observes_joint for r in config.roles)
 
     def release(self, trials: Any) -> None:
         for trial in trials:
@@ -114,7 +116,7 @@ class EnvServer(Participant):
                 raise ProtocolError("entries do not match the tick")
             for env, (_, _, _, action, _) in zip(self.in_tick, rows):
                 expected_none = env.done != RUNNING
-                if (action == NO_ACTION) != expected_none or not -1 <= action < self.n_actions:
+                if (action == NO_ACTION) != expected_none or not -1 <= action < self.action_range[agent]:
                     raise ProtocolError("action out of range")
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
@@ -124,15 +126,24 @@ class EnvServer(Participant):
             self._advance()
 
     def _advance(self) -> None:
-        results = []
+        results, joints = [], []
         for env in self.in_tick:
             answers = [self.replies[a][env.trial] for a in self.agents]
             if env.done == RUNNING:
-                env.act([action for action, _ in answers])
+                joint: list[int | None] = [None] * self.config.spec.miners  # None: does not move
+                for role, (action, _) in zip(self.roles, answers):
+                    miner, move = role.moves(action)
+                    joint[miner] = move
+                joints.append([env.trial, env.episode, env.step, joint])
+                env.act(joint)
             else:
                 entries = sum(n for _, n in answers) / len(answers)
                 results.append([env.trial, env.episode, env.step, env.ret, env.discounted, entries])
                 del self.active[env.trial]
+        if self.publish_joint and joints:
+            self.bus.publish(
+                self.keys.joint, encode("joint", self.keys.run_id, tick=self.tick_no, trials=joints)
+            )
         if results:
             self.bus.publish(self.keys.result, encode("result", self.keys.run_id, trials=results))
         self._publish_tick()

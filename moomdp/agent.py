@@ -4,38 +4,33 @@ from __future__ import annotations
 
 from collections.abc import Hashable, Mapping, Sequence
 
+from moomdp.algorithms import make_learner
 from moomdp.codec import StateCodec
 from moomdp.config import RunConfig
-from moomdp.dooq import DOOQ
 from moomdp.formalism import abstract_state
 from moomdp.goldmine import Goldmine
 from moomdp.protocol import NO_ACTION, RUNNING, TERMINAL
 from moomdp.seeding import generator
 
 KEY_CLASSES = ("miner", "gold")
-ABSTRACTED = {
-    "dooq": frozenset({"miner", "gold"}),  # other miners and gold lose their ids
-    "dql": frozenset(),  # the full concrete state
-}
 
 
 class LearningAgent:
-    """Miner ``index`` of one trial, following Algorithm 1 step by step.
+    """Agent node ``agent_id``'s learner in one trial, following Algorithm 1 step by step.
 
     Each :meth:`observe` gets s_k with r_{k-1}: it learns from
-    (s̃_{k-1}, a_{k-1}, r_{k-1}, s̃_k) in learning episodes, then picks a_k.
+    (s̃_{k-1}, a_{k-1}, r_{k-1}, s̃_k) in learning episodes, then picks a_k. A MAQL
+    learner learns from the joint action u_{k-1} instead of its own a_{k-1}.
     """
 
     def __init__(self, config: RunConfig, agent_id: str, trial: int, codec: StateCodec) -> None:
-        self.index = config.agent_ids.index(agent_id)
-        self.abstracted = ABSTRACTED[config.algorithm]
+        self.role = config.roles[config.agent_ids.index(agent_id)]
+        self.index = self.role.view
+        self.abstracted = self.role.abstracted
         self.pack = codec.pack
-        self.learner = DOOQ(
-            config.spec.n_actions,
-            generator(config.seed, trial, agent_id),
-            gamma=config.gamma,
-            epsilon=config.epsilon,
-        )
+        rng = generator(config.seed, trial, agent_id)
+        spec = config.spec
+        self.learner = make_learner(config.algorithm, self.role, spec, rng, config.gamma, config.epsilon)
         self.episode = -1
         self.step = -1
         self.prev: tuple[Hashable, int] | None = None
@@ -65,15 +60,18 @@ class LearningAgent:
         reward: float,
         done: int,
         state: Mapping[str, Sequence[int]],
+        joint: tuple[int, ...] | None = None,
     ) -> int:
         """Learn from the last transition and return this step's action (or
-        ``NO_ACTION`` once the episode is over)."""
+        ``NO_ACTION`` once the episode is over). ``joint`` is u_{k-1}, for MAQL."""
         key = self.key(state)
         if step == 0:
             self.prev = None
         self.episode, self.step = episode, step
         if self.prev is not None and not evaluation:
             prev_key, prev_action = self.prev
+            if joint is not None:
+                prev_action = self.learner.joint_index(joint)
             self.learner.update(prev_key, prev_action, reward, None if done == TERMINAL else key)
         if done != RUNNING:
             self.prev = None

@@ -8,7 +8,8 @@ import logging
 import sys
 from pathlib import Path
 
-from moomdp.config import ALGORITHMS, ConfigError, RunConfig
+from moomdp.algorithms import ALGORITHMS
+from moomdp.config import ConfigError, RunConfig
 from moomdp.goldmine import PRESETS
 
 EXPERIMENT_FLAGS = {

@@ -8,9 +8,9 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
+from moomdp.algorithms import ALGORITHMS, Role, roles
 from moomdp.goldmine import PRESETS, GoldmineSpec
 
-ALGORITHMS = ("dooq", "dql")
 RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 
 
@@ -25,7 +25,7 @@ class RunConfig:
     run_id: str = "goldmine"
     """Names the run's key space ``moomdp/<run_id>/**``; must match on every component."""
     algorithm: str = "dooq"
-    """Learner: ``dooq`` (abstract states) or ``dql`` (full concrete state)."""
+    """Learner: ``dooq``, or a baseline: ``dql``, ``maql``, ``saql``."""
     trials: int = 5
     """Independent trials; trial i has its own base state and generators."""
     episodes: int = 300
@@ -95,9 +95,13 @@ class RunConfig:
         return min(self.trials, self.parallel_trials or self.trials)
 
     @cached_property
+    def roles(self) -> tuple[Role, ...]:
+        """The agent nodes this run needs, in agent order."""
+        return roles(self.algorithm, self.spec)
+
+    @cached_property
     def agent_ids(self) -> tuple[str, ...]:
-        """The agent nodes this run needs, one per miner."""
-        return tuple(f"miner-{i}" for i in range(self.spec.miners))
+        return tuple(r.id for r in self.roles)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -105,14 +105,17 @@ class MOOMDP:
         return tuple(c for c in self.classes if not c.static)
 
     def step(
-        self, state: State, joint_action: Sequence[int], rng: random.Random | None = None
+        self, state: State, joint_action: Sequence[int | None], rng: random.Random | None = None
     ) -> tuple[float, Counter]:
         """Apply ``joint_action`` to ``state`` in place; return (reward, events).
 
-        Rules with probability below 1 draw from ``rng``.
+        An agent whose action is None does not act. Rules with probability below 1
+        draw from ``rng``.
         """
         events: Counter = Counter()
         for agent, action in enumerate(joint_action):
+            if action is None:
+                continue
             for rule in self._by_action[action]:
                 if rule.holds(state, agent):
                     if rule.prob < 1.0 and (rng is None or rng.random() >= rule.prob):

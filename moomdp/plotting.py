@@ -64,7 +64,8 @@ def plot_curves(rows: Iterable[Row], path: Path, reference: bool = False) -> Non
         ax.set_xlabel("learning episodes")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
     axes[1].set_yscale("log")
     axes[0].set_title("Figure 2: discounted return of the greedy episode")
     axes[1].set_title("Figure 3: steps of the greedy episode")

@@ -65,6 +65,10 @@ class Keys:
         return f"{self.root}/action/*"
 
     @property
+    def joint(self) -> str:
+        return f"{self.root}/joint"
+
+    @property
     def result(self) -> str:
         return f"{self.root}/result"
 
