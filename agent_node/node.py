@@ -114,7 +114,7 @@ class AgentNode(Participant):
             and done in (0, 1, 2)
         ):
             raise ProtocolError("bad state entry")
-        if not 0 <= trial < config.trials or trial in self.released:
+        if trial not in config.trial_numbers or trial in self.released:
             raise ProtocolError("unknown or finished trial")
         agent = self.agents.get(trial)
         if agent is None:

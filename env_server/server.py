@@ -60,7 +60,7 @@ class EnvServer(Participant):
             if len({c[0] for c in commands}) != len(commands):
                 raise ProtocolError("duplicate trial")
             for trial, episode, _, _ in commands:
-                if not 0 <= trial < self.config.trials or trial in self.released:
+                if trial not in self.config.trial_numbers or trial in self.released:
                     raise ProtocolError("unknown or finished trial")
                 env = self.envs.get(trial)
                 if (env.episode if env else -1) + 1 != episode or trial in self.active:

@@ -22,6 +22,7 @@ EXPERIMENT_FLAGS = {
     "--eval-cap": ("eval_cap", int, "step cap of an evaluation episode"),
     "--learn-cap": ("learn_cap", int, "step cap of a learning episode (0: none)"),
     "--seed": ("seed", int, "run seed"),
+    "--first-trial": ("first_trial", int, "number of the first trial"),
     "--preset": ("preset", str, f"Goldmine map: {', '.join(PRESETS)}"),
     "--grid": ("grid", int, "side of the square grid"),
     "--miners": ("miners", int, "miners, one agent node each"),
@@ -83,6 +84,21 @@ def parser() -> argparse.ArgumentParser:
     _add_experiment(run)
     run.add_argument("--loopback", action="store_true", help="all components in this process, no network")
     _add_timeout(run, 60.0)
+
+    exp = sub.add_parser("experiment", help="the paper's comparison: several algorithms on the same states")
+    _add_experiment(exp)
+    exp.add_argument(
+        "--algorithms", default="dooq,dql,maql,saql", help="comma-separated (default: %(default)s)"
+    )
+    exp.add_argument("--loopback", action="store_true", help="each chunk in one process, no network")
+    exp.add_argument(
+        "--chunk", type=int, default=10, help="trials per run, the unit of resumption (default: 10)"
+    )
+    exp.add_argument(
+        "--workers", type=int, default=2, help="runs at once, for the cores (default: %(default)s)"
+    )
+    _add_timeout(exp, 60.0)
+    exp.set_defaults(trials=70, episodes=5000, time_limit=5000.0, out=Path("moomdp-experiment"))
 
     router = sub.add_parser("router", help="a Zenoh router for the components to meet at")
     _add_bus(router, run_id=False)
@@ -177,6 +193,23 @@ def _cmd_run(args: argparse.Namespace) -> None:
     _report(rows, config, args.out)
 
 
+def _cmd_experiment(args: argparse.Namespace) -> None:
+    from moomdp.experiment import run_experiment
+
+    base = config_from_args(args)
+    algorithms = [a for a in args.algorithms.split(",") if a]
+    unknown = [a for a in algorithms if a not in ALGORITHMS]
+    if unknown or not algorithms:
+        raise ConfigError(f"unknown algorithms {', '.join(unknown)} (choose from {', '.join(ALGORITHMS)})")
+    if args.chunk < 1 or args.workers < 1:
+        raise ConfigError("chunk and workers must be at least 1")
+    run_experiment(
+        base, algorithms, args.out, args.loopback, args.chunk, args.workers, ["--timeout", str(args.timeout)]
+    )
+    reports = "results.csv, figure2_discounted_return.png, figure3_steps.png, table2.md, summary.md"
+    print(f"wrote {reports} in {args.out}/")
+
+
 def _cmd_orchestrator(args: argparse.Namespace) -> None:
     from moomdp.launch import run_on_zenoh
     from orchestrator.orchestrator import Orchestrator, write_outputs
@@ -234,6 +267,7 @@ def _cmd_plot(args: argparse.Namespace) -> None:
 
 COMMANDS = {
     "run": _cmd_run,
+    "experiment": _cmd_experiment,
     "router": _cmd_router,
     "env-server": _cmd_env,
     "agent": _cmd_agent,

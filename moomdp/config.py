@@ -28,6 +28,8 @@ class RunConfig:
     """Learner: ``dooq``, or a baseline: ``dql``, ``maql``, ``saql``."""
     trials: int = 5
     """Independent trials; trial i has its own base state and generators."""
+    first_trial: int = 0
+    """Number of the first trial (a run does trials first_trial, first_trial + 1, ...)."""
     episodes: int = 300
     """Learning episodes per trial."""
     eval_every: int = 100
@@ -61,6 +63,7 @@ class RunConfig:
             (self.algorithm in ALGORITHMS, f"algorithm must be one of {', '.join(ALGORITHMS)}"),
             (self.preset in PRESETS, f"preset must be one of {', '.join(PRESETS)}"),
             (self.trials >= 1, "trials must be at least 1"),
+            (self.first_trial >= 0, "first-trial must be non-negative"),
             (5 <= self.grid <= 64, "grid must be between 5 and 64"),
             (1 <= self.miners <= 64, "miners must be between 1 and 64"),
             (1 <= self.gold <= 1024, "gold must be between 1 and 1024"),
@@ -88,6 +91,10 @@ class RunConfig:
             gold=self.gold,
             gamma=self.gamma,
         )
+
+    @property
+    def trial_numbers(self) -> range:
+        return range(self.first_trial, self.first_trial + self.trials)
 
     @property
     def batch(self) -> int:

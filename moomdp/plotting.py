@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from moomdp.results import Row, curves  # noqa: E402
 
 REFERENCE = "bracis2016_goldmine_summary.csv"
-PANELS = (("discounted_return", "disc_reward", "discounted return"), ("steps", "steps", "steps to finish"))
+PANELS = (("discounted_return", "disc_reward", "discounted return"), ("steps", "steps", "steps"))
 
 
 def reference_curves() -> dict[str, dict[str, list[tuple[int, float, float, int]]]]:
@@ -47,28 +47,43 @@ def _curve(ax, points, label: str, color, dashed: bool, floor: float):
     return line.get_color()
 
 
+def _panel(ax, rows: list[Row], metric: str, ref: dict) -> None:
+    """One metric: this run's curves, and the original's for the same algorithms."""
+    label = next(text for name, _, text in PANELS if name == metric)
+    floor = 1.0 if metric == "steps" else float("-inf")  # steps go on a log axis
+    colors = {
+        alg: _curve(ax, points, f"{alg} (this run)", None, False, floor)
+        for alg, points in sorted(curves(rows, metric).items())
+    }
+    for alg, points in sorted(ref.get(metric, {}).items()):
+        if not colors or alg in colors:
+            _curve(ax, points, f"{alg} (BRACIS 2016)", colors.get(alg), True, floor)
+    ax.set_xlabel("learning episodes")
+    ax.set_ylabel(label)
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    if metric == "steps":
+        ax.set_yscale("log")
+    figure = "Figure 2" if metric == "discounted_return" else "Figure 3"
+    ax.set_title(f"{figure}: {label} of the greedy episode")
+
+
 def plot_curves(rows: Iterable[Row], path: Path, reference: bool = False) -> None:
-    """Write the two panels side by side to ``path`` (PNG)."""
-    rows = list(rows)
-    ref = reference_curves() if reference else {}
+    """Figures 2 and 3 side by side in one PNG at ``path``."""
+    rows, ref = list(rows), reference_curves() if reference else {}
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    for ax, (metric, _, label) in zip(axes, PANELS):
-        floor = 1.0 if metric == "steps" else float("-inf")  # steps are on a log axis
-        colors = {
-            alg: _curve(ax, points, f"{alg} (this run)", None, False, floor)
-            for alg, points in sorted(curves(rows, metric).items())
-        }
-        for alg, points in sorted(ref.get(metric, {}).items()):
-            if not colors or alg in colors:
-                _curve(ax, points, f"{alg} (BRACIS 2016)", colors.get(alg), True, floor)
-        ax.set_xlabel("learning episodes")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=8)
-    axes[1].set_yscale("log")
-    axes[0].set_title("Figure 2: discounted return of the greedy episode")
-    axes[1].set_title("Figure 3: steps of the greedy episode")
+    for ax, (metric, _, _) in zip(axes, PANELS):
+        _panel(ax, rows, metric, ref)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_metric(rows: Iterable[Row], metric: str, path: Path, reference: bool = False) -> None:
+    """One figure (``discounted_return``: Figure 2, ``steps``: Figure 3) at ``path``."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    _panel(ax, list(rows), metric, reference_curves() if reference else {})
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -44,7 +44,7 @@ class Orchestrator(Component):
         self.present: set[str] = set()
         self.running = False
         self.stopping = 0.0  # when the stop was first sent
-        self.pending = list(range(config.trials))  # trials not started, in order
+        self.pending = list(config.trial_numbers)  # trials not started, in order
         self.next_episode: dict[int, int] = {}  # trials in flight -> episode awaited
         self.started_at: dict[int, float] = {}
         self.wall_time: dict[int, float] = {}

@@ -1,0 +1,173 @@
+"""``moomdp experiment``: the paper's comparison, every algorithm on the same states.
+
+The trials of each algorithm run in chunks, each chunk a ``moomdp run`` of its own
+(loopback or distributed) in ``DIR/<algorithm>/trials-<a>-<b>/``, up to ``workers`` at
+once so the trials spread over the cores. A chunk whose results.csv is there with the
+same configuration is not run again, so an interrupted experiment resumes where it
+stopped. Trial i has the same base state and generators in every chunking, so the
+merged results do not depend on the chunk size or the number of workers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from moomdp.component import RunError
+from moomdp.config import RunConfig
+from moomdp.plotting import plot_metric, reference_curves
+from moomdp.results import Row, curves, read_results, write_results
+from moomdp.table2 import table2
+
+CHECKPOINTS = (700, 1700, 5000)
+
+
+def chunks(config: RunConfig, size: int) -> list[RunConfig]:
+    """``config``'s trials split into runs of at most ``size`` trials."""
+    return [
+        dataclasses.replace(
+            config, first_trial=first, trials=min(size, config.first_trial + config.trials - first)
+        )
+        for first in range(config.first_trial, config.first_trial + config.trials, size)
+    ]
+
+
+def _done(out: Path, config: RunConfig) -> bool:
+    try:
+        return (
+            json.loads((out / "config.json").read_text()) == config.to_dict()
+            and (out / "results.csv").exists()
+        )
+    except (OSError, ValueError):
+        return False
+
+
+def run_experiment(
+    base: RunConfig,
+    algorithms: Sequence[str],
+    out: Path,
+    loopback: bool,
+    chunk: int,
+    workers: int,
+    flags: Sequence[str],
+) -> list[Row]:
+    """Run (or resume) every algorithm; write the merged results and the reports."""
+    todo = []
+    for algorithm in algorithms:
+        for part in chunks(dataclasses.replace(base, algorithm=algorithm, run_id=f"exp-{algorithm}"), chunk):
+            where = out / algorithm / f"trials-{part.first_trial}-{part.first_trial + part.trials - 1}"
+            if _done(where, part):
+                print(
+                    f"{algorithm} trials {part.first_trial}-{part.first_trial + part.trials - 1}: done before"
+                )
+            else:
+                todo.append((part, where))
+    running: list[tuple[subprocess.Popen, RunConfig, Path, float]] = []
+    finished = 0
+    try:
+        while todo or running:
+            while todo and len(running) < workers:
+                part, where = todo.pop(0)
+                where.mkdir(parents=True, exist_ok=True)
+                cmd = [
+                    sys.executable,
+                    "-m",
+                    "moomdp",
+                    "run",
+                    *(["--loopback"] if loopback else []),
+                    *_flags(part),
+                    *flags,
+                    "--out",
+                    str(where),
+                ]
+                log = open(where / "log.txt", "w")
+                running.append((subprocess.Popen(cmd, stdout=log, stderr=log), part, where, time.monotonic()))
+            time.sleep(0.2)
+            for item in list(running):
+                proc, part, where, started = item
+                if proc.poll() is None:
+                    continue
+                running.remove(item)
+                if proc.returncode != 0:
+                    raise RunError(
+                        f"{part.algorithm} trials from {part.first_trial} failed; see {where}/log.txt"
+                    )
+                finished += 1
+                last = part.first_trial + part.trials - 1
+                total = finished + len(todo) + len(running)
+                took = time.monotonic() - started
+                name = f"{part.algorithm} trials {part.first_trial}-{last}"
+                print(f"{name} done in {took:.0f} s ({finished} of {total})", flush=True)
+    finally:
+        for proc, *_ in running:
+            proc.terminate()
+    rows = [
+        row
+        for algorithm in algorithms
+        for part in sorted((out / algorithm).glob("trials-*"))
+        for row in read_results(part / "results.csv")
+    ]
+    write_results(out / "results.csv", rows)
+    write_reports(rows, base, algorithms, out)
+    return rows
+
+
+def _flags(config: RunConfig) -> list[str]:
+    from moomdp.cli import EXPERIMENT_FLAGS
+
+    return [a for flag, (name, *_) in EXPERIMENT_FLAGS.items() for a in (flag, str(getattr(config, name)))]
+
+
+def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], out: Path) -> None:
+    """The figures, table2.md and summary.md of a finished experiment."""
+    plot_metric(rows, "discounted_return", out / "figure2_discounted_return.png", reference=True)
+    plot_metric(rows, "steps", out / "figure3_steps.png", reference=True)
+    spec = base.spec
+    sizes = table2(spec.cells, spec.miners, spec.gold, spec.n_actions)
+    stored = {alg: points[-1][1] for alg, points in curves(rows, "qtable_entries").items()}
+    lines = [
+        f"# Table II: {spec.width}x{spec.height} grid, {spec.miners} miners, {spec.gold} gold, "
+        f"{spec.n_actions} actions",
+        "",
+        "| algorithm | abs(S) | abs(A) | abs(S) x abs(A) | entries stored at the end (mean) |",
+        "|---|---|---|---|---|",
+    ]
+    for alg in algorithms:
+        s, a = sizes[alg]
+        lines.append(f"| {alg} | {s:.2e} | {a} | {s * a:.2e} | {stored.get(alg, float('nan')):,.0f} |")
+    (out / "table2.md").write_text("\n".join(lines) + "\n")
+
+    ref = reference_curves()
+    wall = {}
+    for alg in algorithms:
+        seconds = []
+        for part in (out / alg).glob("trials-*/summary.json"):
+            seconds += json.loads(part.read_text())["trial_seconds"].values()
+        wall[alg] = sum(seconds) / len(seconds) if seconds else float("nan")
+    lines = ["# Results beside the original (mean ± 95% CI over trials)", ""]
+    for metric in ("discounted_return", "steps"):
+        ours, theirs = curves(rows, metric), ref[metric]
+        lines += [
+            f"## {metric.replace('_', ' ')}",
+            "",
+            "| algorithm | episode | this project | trials | original | trials |",
+            "|---|---|---|---|---|---|",
+        ]
+        for alg in algorithms:
+            mine = {ep: (m, c, n) for ep, m, c, n in ours.get(alg, [])}
+            orig = {ep: (m, c, n) for ep, m, c, n in theirs.get(alg, [])}
+            last = max(mine, default=None)
+            for ep in sorted({e for e in (*CHECKPOINTS, last) if e is not None and e <= (last or 0)}):
+                a = mine.get(ep)
+                b = orig.get(ep)
+                cell = lambda v: f"{v[0]:.1f} ± {v[1]:.1f} | {v[2]}" if v else "- | -"  # noqa: E731
+                lines.append(f"| {alg} | {ep} | {cell(a)} | {cell(b)} |")
+        lines.append("")
+    lines += ["## wall time per trial", "", "| algorithm | seconds |", "|---|---|"]
+    lines += [f"| {alg} | {wall[alg]:.1f} |" for alg in algorithms]
+    (out / "summary.md").write_text("\n".join(lines) + "\n")

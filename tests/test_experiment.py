@@ -1,0 +1,52 @@
+"""moomdp experiment: chunks, resumption, merged results and reports."""
+
+from conftest import moomdp
+
+from moomdp.config import RunConfig
+from moomdp.experiment import chunks
+from moomdp.launch import run_loopback
+from moomdp.results import read_results
+
+ARGS = [
+    "--algorithms",
+    "dooq,saql",
+    "--trials",
+    "3",
+    "--chunk",
+    "2",
+    "--episodes",
+    "20",
+    "--eval-every",
+    "10",
+    "--time-limit",
+    "0",
+    "--loopback",
+]
+
+
+def test_chunks_cover_the_trials_once():
+    parts = chunks(RunConfig(trials=5, first_trial=2), 2)
+    assert [(p.first_trial, p.trials) for p in parts] == [(2, 2), (4, 2), (6, 1)]
+
+
+def test_a_chunk_gives_the_rows_of_those_trials_in_a_whole_run():
+    whole = run_loopback(RunConfig(trials=3, episodes=40, eval_every=20)).rows
+    part = run_loopback(RunConfig(trials=2, first_trial=1, episodes=40, eval_every=20)).rows
+    assert part == whole[2:]
+
+
+def test_experiment_runs_resumes_and_reports(tmp_path):
+    done = moomdp("experiment", *ARGS, "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    rows = read_results(tmp_path / "results.csv")
+    for alg in ("dooq", "saql"):
+        alone = run_loopback(RunConfig(algorithm=alg, trials=3, episodes=20, eval_every=10)).rows
+        assert [r for r in rows if r.algorithm == alg] == alone
+    for name in ("figure2_discounted_return.png", "figure3_steps.png", "table2.md", "summary.md"):
+        assert (tmp_path / name).stat().st_size > 100
+    assert "| saql | 1.15e+10 | 15 | 1.73e+11 |" in (tmp_path / "table2.md").read_text()
+    (tmp_path / "saql" / "trials-2-2" / "results.csv").unlink()  # as if interrupted there
+    again = moomdp("experiment", *ARGS, "--out", str(tmp_path))
+    assert again.returncode == 0, again.stderr
+    assert again.stdout.count("done before") == 3 and "saql trials 2-2 done in" in again.stdout
+    assert read_results(tmp_path / "results.csv") == rows
