@@ -2,9 +2,10 @@
 
     Q(s, a) <- Q(s, a) + alpha * (r + gamma * max_a' Q(s', a') - Q(s, a))
 
-Epsilon-greedy, greedy ties broken by the seeded generator. Values start at 0 and,
-with non-negative rewards, stay non-negative, so a negative value marks an entry the
-table has never updated (the entry count counts the others).
+Epsilon-greedy, greedy ties broken by the seeded generator. A state's row starts
+with every value at UNSEEN, a -0.0 that equals 0.0 in every comparison and sum, so
+the arithmetic is Q-learning's from 0; only its identity tells an entry the table has
+never updated, which is what the entry count counts.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from __future__ import annotations
 import random
 from collections.abc import Hashable
 
-UNSEEN = -1.0
+UNSEEN = -0.0
 
 
 class QLearning:
@@ -31,21 +32,21 @@ class QLearning:
 
     def value(self, key: Hashable, action: int) -> float:
         row = self.table.get(key)
-        return 0.0 if row is None else max(row[action], 0.0)
+        return 0.0 if row is None else row[action]
 
     def max_value(self, key: Hashable) -> float:
         row = self.table.get(key)
-        return 0.0 if row is None else max(max(row), 0.0)
+        return 0.0 if row is None else max(row)
 
     def greedy(self, key: Hashable) -> int:
         """An action of maximal value, ties broken at random."""
         row = self.table.get(key)
         if row is None:
             return self.rng.randrange(self.n_actions)
-        values = [max(v, 0.0) for v in row]
-        best = max(values)
-        ties = [a for a, v in enumerate(values) if v == best]
-        return ties[0] if len(ties) == 1 else self.rng.choice(ties)
+        best = max(row)
+        if row.count(best) == 1:
+            return row.index(best)
+        return self.rng.choice([a for a, v in enumerate(row) if v == best])
 
     def act(self, key: Hashable, explore: bool) -> int:
         if explore and self.rng.random() < self.epsilon:
@@ -59,9 +60,8 @@ class QLearning:
         if row is None:
             row = self.table[key] = [UNSEEN] * self.n_actions
         old = row[action]
-        if old < 0:
+        if old is UNSEEN:
             self.entries += 1
-            old = 0.0
         row[action] = old + self.alpha * (target - old)
 
 
