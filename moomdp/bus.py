@@ -43,6 +43,10 @@ class Bus(ABC):
         """Announce this component as alive under ``key`` until withdrawn or closed."""
 
     @abstractmethod
+    def live_tokens(self, key_expr: str, timeout: float) -> list[str]:
+        """The tokens matching ``key_expr`` alive now (waiting up to ``timeout`` s)."""
+
+    @abstractmethod
     def watch_tokens(self, key_expr: str, handler: TokenHandler) -> None:
         """Call ``handler(key, alive)`` for each token matching ``key_expr`` that is
         alive now and for every later appearance or disappearance."""
@@ -106,6 +110,9 @@ class LoopbackBus(Bus):
         for expr, handler in self._watchers:
             if key_matches(expr, key):
                 self._queue.append((handler, key, alive))
+
+    def live_tokens(self, key_expr: str, timeout: float) -> list[str]:
+        return sorted(k for k in self._tokens if key_matches(key_expr, k))
 
     def watch_tokens(self, key_expr: str, handler: TokenHandler) -> None:
         self._watchers.append((key_expr, handler))

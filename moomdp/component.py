@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 import msgpack
 
-from moomdp.bus import Bus
+from moomdp.bus import Bus, Token
 from moomdp.config import ConfigError, RunConfig
 from moomdp.protocol import Keys, ProtocolError, Rejections, decode, encode, field
 
@@ -33,6 +33,17 @@ class Component:
 def config_digest(config: RunConfig) -> str:
     """Short fingerprint of a configuration, echoed by components that adopted it."""
     return hashlib.sha256(msgpack.packb(config.to_dict())).hexdigest()[:16]
+
+
+def claim(bus: Bus, key: str, ident: str, run_id: str) -> Token:
+    """Declare this component's liveliness token, unless one with its id is alive.
+
+    Raises:
+        RunError: another process already runs as ``ident`` in this run.
+    """
+    if bus.live_tokens(key, timeout=1.0):
+        raise RunError(f"another {ident} is already running in run {run_id}")
+    return bus.declare_token(key)
 
 
 def serve(bus: Bus, components: Sequence[Component], poll: float = 0.05) -> None:
@@ -71,7 +82,7 @@ class Participant(Component):
         bus.subscribe(self.keys.config, self._on_config)
         bus.subscribe(self.keys.control, self._on_control)
         bus.watch_tokens(self.keys.alive("orchestrator", "*"), self._on_orchestrator)
-        self.token = bus.declare_token(self.keys.alive(self.role, self.ident))
+        self.token = claim(bus, self.keys.alive(self.role, self.ident), self.ident, run_id)
 
     def configure(self, config: RunConfig) -> None:
         """Set up for ``config``; raise RunError if this component cannot take part."""

@@ -86,6 +86,10 @@ class ZenohBus(Bus):
         self._declared.append(token)
         return token
 
+    def live_tokens(self, key_expr: str, timeout: float) -> list[str]:
+        replies = self._session.liveliness().get(key_expr, timeout=timeout)
+        return sorted(str(r.ok.key_expr) for r in replies if r.ok is not None)
+
     def watch_tokens(self, key_expr: str, handler: TokenHandler) -> None:
         put = self._queue.put
 

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from moomdp.bus import Bus
-from moomdp.component import Component, RunError, config_digest
+from moomdp.component import Component, RunError, claim, config_digest
 from moomdp.config import RunConfig
 from moomdp.protocol import Keys, ProtocolError, Rejections, decode, encode, field, int_row
 from moomdp.results import Row
@@ -58,7 +58,7 @@ class Orchestrator(Component):
         bus.subscribe(self.keys.ready, self._on_ready)
         bus.subscribe(self.keys.result, self._on_result)
         bus.watch_tokens(self.keys.alive_all, self._on_token)
-        bus.declare_token(self.keys.alive(self.role, self.ident))
+        claim(bus, self.keys.alive(self.role, self.ident), self.ident, config.run_id)
 
     def _announce(self) -> None:
         self.announced = time.monotonic()

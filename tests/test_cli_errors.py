@@ -78,3 +78,19 @@ def test_plot_of_something_else(tmp_path):
     assert "is not a results.csv" in one_line_error(done, done.stderr)
     missing = moomdp("plot", str(tmp_path / "nope.csv"))
     assert missing.returncode == 1 and "No such file" in one_line_error(missing, missing.stderr)
+
+
+def test_a_second_process_with_a_live_agent_id_is_refused(router):
+    common = ["--run-id", "r", "--connect", router, "--timeout", "5"]
+    first = spawn("agent", "--agent", "miner-1", *common)
+    import time
+
+    time.sleep(1.5)
+    second = moomdp("agent", "--agent", "miner-1", *common)
+    assert second.returncode == 1
+    assert (
+        one_line_error(second, second.stderr)
+        == "moomdp agent: error: another miner-1 is already running in run r"
+    )
+    first.terminate()
+    first.wait(10)
