@@ -118,6 +118,11 @@ class Participant(Component):
             return
         if cmd == "stop":
             self.finished = True
+            dropped = getattr(self.bus, "dropped", 0)
+            report = encode(
+                "report", self.keys.run_id, id=self.ident, rejected=self.rejections.summary(), dropped=dropped
+            )
+            self.bus.publish(self.keys.report, report)
             self.token.undeclare()  # tells the orchestrator it may leave too
         elif cmd == "abort":
             raise RunError(f"the orchestrator aborted the run: {msg.get('reason')}")

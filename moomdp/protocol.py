@@ -50,6 +50,10 @@ class Keys:
         return f"{self.root}/ready"
 
     @property
+    def report(self) -> str:
+        return f"{self.root}/report"
+
+    @property
     def episodes(self) -> str:
         return f"{self.root}/episodes"
 

@@ -10,6 +10,10 @@ import zenoh
 from moomdp.bus import Bus, Handler, Token, TokenHandler
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+MAX_QUEUED = 100_000
+"""Samples waiting for dispatch before new ones are dropped. Lockstep traffic keeps a
+handful in flight, so only a flood gets here; it then costs dropped samples (counted
+in ``dropped``), never unbounded memory."""
 
 
 class BusError(RuntimeError):
@@ -63,6 +67,7 @@ class ZenohBus(Bus):
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._declared: list = []
+        self.dropped = 0
 
     def publish(self, key: str, payload: bytes) -> None:
         pub = self._publishers.get(key)
@@ -74,10 +79,13 @@ class ZenohBus(Bus):
         pub.put(payload)
 
     def subscribe(self, key_expr: str, handler: Handler) -> None:
-        put = self._queue.put
+        q = self._queue
 
         def on_sample(sample: zenoh.Sample) -> None:
-            put((handler, str(sample.key_expr), sample.payload.to_bytes()))
+            if q.qsize() < MAX_QUEUED:
+                q.put((handler, str(sample.key_expr), sample.payload.to_bytes()))
+            else:
+                self.dropped += 1
 
         self._declared.append(self._session.declare_subscriber(key_expr, on_sample))
 

@@ -49,6 +49,7 @@ class Orchestrator(Component):
         self.started_at: dict[int, float] = {}
         self.wall_time: dict[int, float] = {}
         self.rows: list[Row] = []
+        self.reports: dict[str, dict] = {}
         self.env_steps = 0
         self.episodes_done = 0
         self.run_time = (0.0, 0.0)  # start and end of the running phase
@@ -56,6 +57,7 @@ class Orchestrator(Component):
         self.last_news = time.monotonic()
         self._config_msg = encode("config", config.run_id, config=config.to_dict())
         bus.subscribe(self.keys.ready, self._on_ready)
+        bus.subscribe(self.keys.report, self._on_report)
         bus.subscribe(self.keys.result, self._on_result)
         bus.watch_tokens(self.keys.alive_all, self._on_token)
         claim(bus, self.keys.alive(self.role, self.ident), self.ident, config.run_id)
@@ -74,6 +76,18 @@ class Orchestrator(Component):
             self.finished = not self.present
         elif self.running and self.expected.get(ident) == role:
             raise RunError(f"{ident} ({role}) left the run before it ended")
+
+    def _on_report(self, key: str, payload: bytes) -> None:
+        """A component's last word: the messages it rejected or dropped."""
+        try:
+            msg = decode(payload, "report", self.keys.run_id)
+            ident, rejected = field(msg, "id", str), field(msg, "rejected", dict)
+            if ident not in self.expected or not all(type(n) is int for n in rejected.values()):
+                raise ProtocolError("bad report")
+        except ProtocolError as exc:
+            self.rejections.add(key, exc.reason)
+            return
+        self.reports[ident] = {"rejected": dict(rejected), "dropped": msg.get("dropped", 0)}
 
     def _on_ready(self, key: str, payload: bytes) -> None:
         try:
@@ -197,7 +211,9 @@ class Orchestrator(Component):
             "run_seconds": round(seconds, 3),
             "env_steps_per_second": round(self.env_steps / seconds, 1) if seconds else None,
             "trial_seconds": {str(t): round(s, 3) for t, s in sorted(self.wall_time.items())},
-            "rejected_messages": self.rejections.summary(),
+            "rejected_messages": {"orchestrator": self.rejections.summary()}
+            | {ident: r["rejected"] for ident, r in sorted(self.reports.items())},
+            "dropped_messages": {ident: r["dropped"] for ident, r in sorted(self.reports.items())},
         }
 
     def abort(self, reason: str) -> None:

@@ -169,6 +169,10 @@ def test_malformed_messages_on_every_topic_are_counted_and_change_nothing(refere
     assert orch.rejections.counts[("moomdp/t/result", "unexpected episode")] > 0
     assert orch.rejections.counts[("moomdp/t/ready", "not a component of this run")] > 0
     assert rejected > saboteur.sent  # garbage on shared keys reaches several components
+    # and every component's counts reach the run's summary
+    summary = orch.summary()["rejected_messages"]
+    assert set(summary) == {"orchestrator", "env-server", "miner-0", "miner-1", "miner-2"}
+    assert sum(summary["env-server"].values()) == env.rejections.total
 
 
 def test_a_component_that_leaves_ends_the_run_naming_it():
