@@ -8,6 +8,7 @@ action, also subscribes to ``joint``; no other node does.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 
 from moomdp.agent import LearningAgent
 from moomdp.bus import Bus
@@ -21,9 +22,11 @@ class AgentNode(Participant):
 
     role = "agent"
 
-    def __init__(self, bus: Bus, run_id: str, agent_id: str, timeout: float = 30.0) -> None:
+    def __init__(
+        self, bus: Bus, run_id: str, agent_id: str, timeout: float = 30.0, state_dir: Path | None = None
+    ) -> None:
         self.ident = agent_id
-        super().__init__(bus, run_id, timeout)
+        super().__init__(bus, run_id, timeout, state_dir)
         self.agents: dict[int, LearningAgent] = {}
         self.released: set[int] = set()
         self.last_tick = 0
@@ -47,6 +50,17 @@ class AgentNode(Participant):
         for trial in trials:
             self.agents.pop(trial, None)
             self.released.add(trial)
+
+    def snapshot(self) -> dict:
+        return {"agents": {t: a.snapshot() for t, a in self.agents.items()}, "released": set(self.released)}
+
+    def restore(self, state: dict, tick_base: int) -> None:
+        self.agents = {}
+        for trial, snap in state["agents"].items():
+            self.agents[trial] = LearningAgent(self.config, self.ident, trial, self.codec)
+            self.agents[trial].restore(snap)
+        self.released = set(state["released"])
+        self.last_tick, self.joints, self.deferred = tick_base, {}, None
 
     def _on_state(self, key: str, payload: bytes) -> None:
         config = self.config

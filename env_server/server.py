@@ -10,6 +10,7 @@ Q-table sizes, and the episode's result goes to the orchestrator.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from typing import Any
 
 from moomdp.bus import Bus
@@ -25,8 +26,8 @@ class EnvServer(Participant):
 
     role = ident = "env-server"
 
-    def __init__(self, bus: Bus, run_id: str, timeout: float = 30.0) -> None:
-        super().__init__(bus, run_id, timeout)
+    def __init__(self, bus: Bus, run_id: str, timeout: float = 30.0, state_dir: Path | None = None) -> None:
+        super().__init__(bus, run_id, timeout, state_dir)
         self.envs: dict[int, TrialEnvironment] = {}
         self.active: dict[int, TrialEnvironment] = {}  # an episode in flight or ending
         self.released: set[int] = set()  # finished trials, never to start again
@@ -49,6 +50,18 @@ class EnvServer(Participant):
             if trial not in self.active:
                 self.envs.pop(trial, None)
                 self.released.add(trial)
+
+    def snapshot(self) -> dict:
+        return {"envs": {t: e.snapshot() for t, e in self.envs.items()}, "released": set(self.released)}
+
+    def restore(self, state: dict, tick_base: int) -> None:
+        self.envs = {}
+        for trial, snap in state["envs"].items():
+            self.envs[trial] = TrialEnvironment(self.domain, self.config.seed, trial)
+            self.envs[trial].restore(snap)
+        self.released = set(state["released"])
+        self.active, self.in_tick, self.replies = {}, [], {}
+        self.tick_no = tick_base
 
     def _on_episodes(self, key: str, payload: bytes) -> None:
         if self.config is None:

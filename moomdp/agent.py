@@ -35,6 +35,14 @@ class LearningAgent:
         self.step = -1
         self.prev: tuple[Hashable, int] | None = None
 
+    def snapshot(self) -> dict:
+        """Between episodes: the learner and the last episode seen."""
+        return {"learner": self.learner.snapshot(), "episode": self.episode}
+
+    def restore(self, snap: dict) -> None:
+        self.learner.restore(snap["learner"])
+        self.episode, self.step, self.prev = snap["episode"], -1, None
+
     def expects(self, episode: int, step: int) -> bool:
         """Whether (episode, step) is the next observation: the step after the last
         one, or the first step of a later episode."""

@@ -28,6 +28,11 @@ EXPERIMENT_FLAGS = {
     "--miners": ("miners", int, "miners, one agent node each"),
     "--gold": ("gold", int, "gold pieces"),
     "--parallel-trials": ("parallel_trials", int, "trials stepped together (0: all); results do not change"),
+    "--checkpoint-every": (
+        "checkpoint_every",
+        int,
+        "checkpoint every N episodes, to survive a crash",
+    ),
     "--time-limit": ("time_limit", float, "seconds per trial before it stops early (0: none)"),
 }
 CHOICES = {"--algorithm": ALGORITHMS, "--preset": PRESETS}
@@ -104,18 +109,33 @@ def parser() -> argparse.ArgumentParser:
     _add_bus(router, run_id=False)
 
     env = sub.add_parser("env-server", help="the environment server")
-    _add_bus(env)
-    _add_timeout(env, 60.0)
-
     agent = sub.add_parser("agent", help="one agent node")
-    agent.add_argument("--agent", required=True, help="agent id: miner-0 ... miner-{m-1}")
-    _add_bus(agent)
-    _add_timeout(agent, 60.0)
+    agent.add_argument("--agent", required=True, help="agent id: miner-0 ... miner-{m-1}, or saql")
+    for p in (env, agent):
+        _add_bus(p)
+        _add_timeout(p, 60.0)
+        p.add_argument(
+            "--state-dir",
+            type=Path,
+            default=Path("moomdp-state"),
+            help="where this component writes its checkpoint parts (default: %(default)s)",
+        )
+        p.add_argument(
+            "--resume",
+            action="store_true",
+            help="rejoin a run in progress: the orchestrator rolls it back to its last checkpoint",
+        )
 
     orch = sub.add_parser("orchestrator", help="the orchestrator, which holds the run configuration")
     _add_experiment(orch)
     _add_bus(orch, run_id=False)
     _add_timeout(orch, 60.0)
+    orch.add_argument(
+        "--resume",
+        type=Path,
+        metavar="DIR",
+        help="resume the run whose --out was DIR from its last intact checkpoint",
+    )
 
     watch = sub.add_parser("watch", help="show a live run in the terminal")
     _add_bus(watch)
@@ -181,7 +201,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
         from orchestrator.orchestrator import write_outputs
 
         with _progress(config) as bar:
-            orch = run_loopback(config, args.timeout, bar)
+            orch = run_loopback(config, args.timeout, bar, args.out)
         write_outputs(args.out, config, orch.rows, orch.summary())
         rows = orch.rows
     else:
@@ -214,9 +234,25 @@ def _cmd_orchestrator(args: argparse.Namespace) -> None:
     from moomdp.launch import run_on_zenoh
     from orchestrator.orchestrator import Orchestrator, write_outputs
 
-    config = config_from_args(args)
+    if args.resume:
+        args.out = args.resume
+        try:
+            config = RunConfig.from_dict(json.loads((args.out / "config.json").read_text()))
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"cannot resume from {args.out}: {exc}") from None
+    else:
+        config = config_from_args(args)
+        if config.checkpoint_every:  # what --resume reads back
+            args.out.mkdir(parents=True, exist_ok=True)
+            (args.out / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+
+    def make(bus):
+        return Orchestrator(
+            bus, config, args.timeout, bar, args.out / "checkpoints", resume=bool(args.resume)
+        )
+
     with _progress(config) as bar:
-        orch = run_on_zenoh(lambda bus: Orchestrator(bus, config, args.timeout, bar), _open_bus(args))
+        orch = run_on_zenoh(make, _open_bus(args))
     write_outputs(args.out, config, orch.rows, orch.summary())
 
 
@@ -224,14 +260,16 @@ def _cmd_env(args: argparse.Namespace) -> None:
     from env_server.server import EnvServer
     from moomdp.launch import run_on_zenoh
 
-    run_on_zenoh(lambda bus: EnvServer(bus, args.run_id, args.timeout), _open_bus(args))
+    run_on_zenoh(lambda bus: EnvServer(bus, args.run_id, args.timeout, args.state_dir), _open_bus(args))
 
 
 def _cmd_agent(args: argparse.Namespace) -> None:
     from agent_node.node import AgentNode
     from moomdp.launch import run_on_zenoh
 
-    run_on_zenoh(lambda bus: AgentNode(bus, args.run_id, args.agent, args.timeout), _open_bus(args))
+    run_on_zenoh(
+        lambda bus: AgentNode(bus, args.run_id, args.agent, args.timeout, args.state_dir), _open_bus(args)
+    )
 
 
 def _cmd_router(args: argparse.Namespace) -> None:
@@ -279,6 +317,7 @@ COMMANDS = {
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; a user's mistake or a failed peer ends with one line on stderr."""
+    from moomdp.checkpoint import CheckpointError
     from moomdp.component import RunError
     from moomdp.zenoh_bus import BusError
 
@@ -288,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     try:
         COMMANDS[args.command](args)
-    except (ConfigError, RunError, BusError, OSError) as exc:
+    except (ConfigError, RunError, BusError, CheckpointError, OSError) as exc:
         print(f"moomdp {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

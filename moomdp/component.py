@@ -6,10 +6,13 @@ import hashlib
 import logging
 import time
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 import msgpack
 
 from moomdp.bus import Bus, Token
+from moomdp.checkpoint import CheckpointError, read_part, write_part
 from moomdp.config import ConfigError, RunConfig
 from moomdp.protocol import Keys, ProtocolError, Rejections, decode, encode, field
 
@@ -68,11 +71,16 @@ class Participant(Component):
     It announces itself with a liveliness token, adopts the first run configuration
     it receives and acknowledges it on ``ready`` (again on every republication, in
     case the orchestrator missed it), refuses a different one, and ends on the
-    orchestrator's stop, on its abort, or when the orchestrator's token disappears.
+    orchestrator's stop, on its abort, or when the orchestrator's token disappears
+    (with checkpoints on, only if it is not back within the timeout). On the
+    orchestrator's ``checkpoint`` it writes its state to ``state_dir`` and acknowledges
+    with the file's checksum; on ``restore`` it rolls back to such a file.
     """
 
-    def __init__(self, bus: Bus, run_id: str, timeout: float) -> None:
+    def __init__(self, bus: Bus, run_id: str, timeout: float, state_dir: Path | None = None) -> None:
         self.bus = bus
+        self.state_dir = (state_dir or Path("moomdp-state")) / run_id / self.ident
+        self.orchestrator_gone = 0.0  # when its token disappeared, while we wait for it
         self.keys = Keys(run_id)
         self.timeout = timeout
         self.log = logging.getLogger(f"moomdp.{self.ident}")
@@ -89,6 +97,41 @@ class Participant(Component):
 
     def release(self, trials: Sequence[int]) -> None:
         """Forget the state of finished ``trials``."""
+
+    def snapshot(self) -> Any:
+        """This component's whole state, taken between episodes."""
+        raise NotImplementedError
+
+    def restore(self, state: Any, tick_base: int) -> None:
+        """Roll back to a :meth:`snapshot`; steps from now on are numbered above
+        ``tick_base``, so messages from before the rollback count as stale."""
+        raise NotImplementedError
+
+    def _checkpoint(self, msg: dict) -> None:
+        number = field(msg, "checkpoint", int)
+        sha = write_part(self.state_dir / f"part-{number:06d}.pkl", self.snapshot())
+        self._ack("checkpoint", number, sha=sha)
+        for old in self.state_dir.glob("part-*.pkl"):  # the last two checkpoints suffice
+            if int(old.stem.split("-")[1]) < number - 1:
+                old.unlink(missing_ok=True)
+
+    def _restore(self, msg: dict) -> None:
+        number, tick_base = field(msg, "checkpoint", int), field(msg, "tick_base", int)
+        sha = field(msg, "parts", dict).get(self.ident)
+        try:
+            if not isinstance(sha, str):
+                raise CheckpointError(f"checkpoint {number} has no part for {self.ident}")
+            self.restore(read_part(self.state_dir / f"part-{number:06d}.pkl", sha), tick_base)
+        except CheckpointError as exc:
+            self.log.error("%s", exc)
+            self._ack("restore", number, error=str(exc))
+            return
+        self.log.warning("rolled back to checkpoint %d", number)
+        self._ack("restore", number)
+
+    def _ack(self, op: str, number: int, **fields: Any) -> None:
+        ack = encode("ack", self.keys.run_id, id=self.ident, op=op, checkpoint=number, **fields)
+        self.bus.publish(self.keys.ack, ack)
 
     def _on_config(self, key: str, payload: bytes) -> None:
         try:
@@ -126,6 +169,11 @@ class Participant(Component):
             self.token.undeclare()  # tells the orchestrator it may leave too
         elif cmd == "abort":
             raise RunError(f"the orchestrator aborted the run: {msg.get('reason')}")
+        elif cmd in ("checkpoint", "restore") and self.config is not None:
+            try:
+                (self._checkpoint if cmd == "checkpoint" else self._restore)(msg)
+            except ProtocolError as exc:
+                self.rejections.add(key, exc.reason)
         elif cmd == "release":
             trials = msg.get("trials")
             if isinstance(trials, tuple) and all(type(t) is int for t in trials):
@@ -136,10 +184,17 @@ class Participant(Component):
             self.rejections.add(key, "unknown command")
 
     def _on_orchestrator(self, key: str, alive: bool) -> None:
-        if not alive and not self.finished:
-            raise RunError("the orchestrator left the run before it ended")
+        if alive:
+            self.orchestrator_gone = 0.0
+        elif not self.finished:
+            if not (self.config and self.config.checkpoint_every):
+                raise RunError("the orchestrator left the run before it ended")
+            self.orchestrator_gone = time.monotonic()
+            self.log.warning("the orchestrator left; waiting %g s for it to resume the run", self.timeout)
 
     def tick(self, now: float) -> None:
+        if self.orchestrator_gone and now - self.orchestrator_gone > self.timeout:
+            raise RunError(f"the orchestrator left the run and was not back within {self.timeout:g} s")
         if self.config is None and now - self._born > self.timeout:
             raise RunError(
                 f"{self.ident}: no run configuration on {self.keys.config} after "

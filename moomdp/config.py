@@ -50,6 +50,9 @@ class RunConfig:
     """Gold pieces."""
     parallel_trials: int = 0
     """Trials stepped together in one message (0: all); never changes the results."""
+    checkpoint_every: int = 0
+    """A consistent checkpoint of every component after every this many episodes
+    (0: none); a component that dies is then rolled back to it, not fatal."""
     time_limit: float = 0.0
     """Wall-clock seconds per trial before it stops early (0: none; not deterministic)."""
     gamma: float = 0.9
@@ -74,6 +77,7 @@ class RunConfig:
             (self.seed >= 0, "seed must be non-negative"),
             (self.parallel_trials >= 0, "parallel-trials must be non-negative"),
             (self.time_limit >= 0, "time-limit must be non-negative"),
+            (self.checkpoint_every >= 0, "checkpoint-every must be non-negative"),
             (0 < self.gamma <= 1, "gamma must be in (0, 1]"),
             (0 <= self.epsilon <= 1, "epsilon must be in [0, 1]"),
         ]

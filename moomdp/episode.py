@@ -31,6 +31,15 @@ class TrialEnvironment:
         self.discounted = 0.0
         self.done = TERMINAL
 
+    def snapshot(self) -> dict:
+        """Between episodes: which one was last, and the generator."""
+        return {"episode": self.episode, "rng": self.rng.getstate()}
+
+    def restore(self, snap: dict) -> None:
+        self.episode = snap["episode"]
+        self.rng.setstate(snap["rng"])
+        self.done = TERMINAL
+
     def start(self, episode: int, evaluation: bool, cap: int) -> None:
         """Begin episode ``episode`` (0 means no step cap)."""
         if episode != self.episode + 1 or self.done == RUNNING:

@@ -7,6 +7,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -20,19 +21,23 @@ if TYPE_CHECKING:
     from orchestrator.orchestrator import Orchestrator
 
 
-def run_loopback(config: RunConfig, timeout: float = 60.0, progress=None) -> Orchestrator:
+def run_loopback(
+    config: RunConfig, timeout: float = 60.0, progress=None, out: Path | None = None
+) -> Orchestrator:
     """Run ``config`` with every component on one in-process bus; return the finished
-    orchestrator (its ``rows`` and ``summary()``)."""
+    orchestrator (its ``rows`` and ``summary()``). Checkpoints go under ``out``."""
     from agent_node.node import AgentNode
     from env_server.server import EnvServer
     from orchestrator.orchestrator import Orchestrator
 
-    bus = LoopbackBus()
-    orchestrator = Orchestrator(bus, config, timeout, progress)
-    env = EnvServer(bus, config.run_id, timeout)
-    agents = [AgentNode(bus, config.run_id, a, timeout) for a in config.agent_ids]
-    serve(bus, [orchestrator, env, *agents])
-    return orchestrator
+    with tempfile.TemporaryDirectory(prefix="moomdp-") as scratch:
+        where = out or Path(scratch)
+        bus = LoopbackBus()
+        orchestrator = Orchestrator(bus, config, timeout, progress, where / "checkpoints")
+        env = EnvServer(bus, config.run_id, timeout, where / "state")
+        agents = [AgentNode(bus, config.run_id, a, timeout, where / "state") for a in config.agent_ids]
+        serve(bus, [orchestrator, env, *agents])
+        return orchestrator
 
 
 def run_on_zenoh(make: Callable[[Bus], Component], open_bus: Callable[[], Bus]) -> Component:
@@ -58,6 +63,7 @@ def run_on_zenoh(make: Callable[[Bus], Component], open_bus: Callable[[], Bus]) 
 
 
 ABORT_GRACE = 3.0
+MAX_RESTARTS = 3
 
 
 def _linger(bus: Bus, component: Component, seconds: float) -> None:
@@ -108,25 +114,40 @@ def run_processes(
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     cli = [sys.executable, "-m", "moomdp"]
     bus_args = ["--run-id", config.run_id, "--connect", endpoint, "--timeout", str(timeout)]
+    state = ["--state-dir", str(out / "state")]
     procs: dict[str, subprocess.Popen] = {}
     try:
         procs["router"] = subprocess.Popen([*cli, "router", "--listen", endpoint])
         wait_for_port(int(endpoint.rsplit(":", 1)[1]), timeout, procs["router"])
-        procs["env-server"] = subprocess.Popen([*cli, "env-server", *bus_args])
-        for agent in config.agent_ids:
-            procs[agent] = subprocess.Popen([*cli, "agent", "--agent", agent, *bus_args])
-        procs["orchestrator"] = subprocess.Popen(
-            [*cli, "orchestrator", *bus_args, *experiment_args, "--out", str(out)]
-        )
+        commands = {
+            "env-server": [*cli, "env-server", *bus_args, *state],
+            **{agent: [*cli, "agent", "--agent", agent, *bus_args, *state] for agent in config.agent_ids},
+            "orchestrator": [*cli, "orchestrator", *bus_args, *experiment_args, "--out", str(out)],
+        }
+        for name, command in commands.items():
+            procs[name] = subprocess.Popen(command)
         if started is not None:
             started(procs)
-        while procs["orchestrator"].poll() is None:
+        restarts = dict.fromkeys(commands, 0)
+        while procs["orchestrator"].poll() not in (0,):
             for name, proc in procs.items():
-                if name != "orchestrator" and proc.poll() not in (None, 0):
+                if name == "router" or proc.poll() in (None, 0):
+                    continue
+                # With checkpoints, a dead component is restarted and the run rolls back;
+                # the orchestrator resumes from its last committed checkpoint.
+                if not config.checkpoint_every or restarts[name] >= MAX_RESTARTS:
                     raise RunError(f"{name} exited with code {proc.returncode}")
+                restarts[name] += 1
+                print(
+                    f"moomdp run: {name} exited with code {proc.returncode}; restarting it", file=sys.stderr
+                )
+                again = (
+                    [*cli, "orchestrator", *bus_args, "--resume", str(out)]
+                    if name == "orchestrator"
+                    else None
+                )
+                procs[name] = subprocess.Popen(again or commands[name])
             time.sleep(0.05)
-        if procs["orchestrator"].returncode != 0:
-            raise RunError(f"orchestrator exited with code {procs['orchestrator'].returncode}")
         for name, proc in procs.items():
             try:
                 code = 0 if name == "router" else proc.wait(timeout)

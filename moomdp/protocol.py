@@ -50,6 +50,10 @@ class Keys:
         return f"{self.root}/ready"
 
     @property
+    def ack(self) -> str:
+        return f"{self.root}/ack"
+
+    @property
     def report(self) -> str:
         return f"{self.root}/report"
 

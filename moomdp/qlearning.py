@@ -10,6 +10,7 @@ never updated, which is what the entry count counts.
 
 from __future__ import annotations
 
+import math
 import random
 from collections.abc import Hashable
 
@@ -63,6 +64,24 @@ class QLearning:
         if old is UNSEEN:
             self.entries += 1
         row[action] = old + self.alpha * (target - old)
+
+    def snapshot(self) -> dict:
+        """Everything needed to resume this learner exactly."""
+        return {
+            "table": {s: list(row) for s, row in self.table.items()},
+            "entries": self.entries,
+            "rng": self.rng.getstate(),
+        }
+
+    def restore(self, snap: dict) -> None:
+        # Pickling keeps -0.0 but not its identity: make never-updated entries UNSEEN
+        # again (an update never yields -0.0: -0.0 + x * 0.0 is +0.0).
+        self.table = {
+            s: [UNSEEN if v == 0 and math.copysign(1.0, v) < 0 else v for v in row]
+            for s, row in snap["table"].items()
+        }
+        self.entries = snap["entries"]
+        self.rng.setstate(snap["rng"])
 
 
 class JointActionQLearning(QLearning):

@@ -4,6 +4,14 @@ It announces the configuration on ``config`` (again whenever a component appears
 late joiners and watchers get it), waits until the env server and every agent node
 acknowledge it, then feeds the env server one episode command per trial at a time on
 ``episodes``, collects the results, and ends the run with ``control: stop``.
+
+With checkpoints on, every ``checkpoint_every`` episodes it holds back new episode
+commands until the episodes in flight are over (a barrier), asks every component to
+write its state, and commits the checkpoint (a manifest of the parts' checksums plus
+its own state) once all have. When a component disappears it pauses; once the
+component is back, every component rolls back to the last committed checkpoint and
+the run goes on, with exactly the results it would have had: a trial's numbers depend
+only on its own episode sequence, never on when an episode runs.
 """
 
 from __future__ import annotations
@@ -11,10 +19,12 @@ from __future__ import annotations
 import json
 import logging
 import time
+from dataclasses import astuple
 from pathlib import Path
 from typing import Any
 
 from moomdp.bus import Bus
+from moomdp.checkpoint import read_manifests, write_manifest
 from moomdp.component import Component, RunError, claim, config_digest
 from moomdp.config import RunConfig
 from moomdp.protocol import Keys, ProtocolError, Rejections, decode, encode, field, int_row
@@ -29,7 +39,15 @@ class Orchestrator(Component):
 
     role = ident = "orchestrator"
 
-    def __init__(self, bus: Bus, config: RunConfig, timeout: float = 60.0, progress: Any = None) -> None:
+    def __init__(
+        self,
+        bus: Bus,
+        config: RunConfig,
+        timeout: float = 60.0,
+        progress: Any = None,
+        checkpoint_dir: Path | None = None,
+        resume: bool = False,
+    ) -> None:
         self.bus = bus
         self.config = config
         self.timeout = timeout
@@ -56,6 +74,23 @@ class Orchestrator(Component):
         self.announced = 0.0
         self.last_news = time.monotonic()
         self._config_msg = encode("config", config.run_id, config=config.to_dict())
+        # checkpoints and recovery
+        self.checkpoint_dir = checkpoint_dir or Path("moomdp-out") / "checkpoints"
+        self.phase = "run"  # or barrier, acks (parts being written), recover, restore
+        self.phase_since = 0.0
+        self.held: list[list[int]] = []  # episode commands kept back by a barrier or recovery
+        self.outstanding: set[int] = set()  # trials whose episode is out and not reported
+        self.checkpoints: list[tuple[int, dict]] = []  # committed, oldest first
+        self.next_checkpoint = config.checkpoint_every
+        self.acks: dict[str, str] = {}
+        self.resume = resume
+        if resume:
+            self.checkpoints, skipped = read_manifests(self.checkpoint_dir)
+            for note in skipped:
+                self.log.warning("%s", note)
+            if self.checkpoints[-1][1]["config"] != config.to_dict():
+                raise RunError(f"the checkpoints in {self.checkpoint_dir} belong to another configuration")
+        bus.subscribe(self.keys.ack, self._on_ack)
         bus.subscribe(self.keys.ready, self._on_ready)
         bus.subscribe(self.keys.report, self._on_report)
         bus.subscribe(self.keys.result, self._on_result)
@@ -75,7 +110,11 @@ class Orchestrator(Component):
         elif self.stopping:
             self.finished = not self.present
         elif self.running and self.expected.get(ident) == role:
-            raise RunError(f"{ident} ({role}) left the run before it ended")
+            if not self.config.checkpoint_every:
+                raise RunError(f"{ident} ({role}) left the run before it ended")
+            self.log.warning("%s left; pausing until it is back, then rolling back", ident)
+            self.ready.discard(ident)
+            self._enter("recover")
 
     def _on_report(self, key: str, payload: bytes) -> None:
         """A component's last word: the messages it rejected or dropped."""
@@ -101,16 +140,30 @@ class Orchestrator(Component):
             self.rejections.add(key, exc.reason)
             return
         self.ready.add(ident)
+        everyone = self.ready == set(self.expected) and self.present >= set(self.expected)
         if not self.running and self.ready == set(self.expected):
             self._start()
+        elif self.phase == "recover" and everyone:
+            self._restore()
 
     def _start(self) -> None:
         self.running = True
         self.last_news = time.monotonic()
         self.run_time = (self.last_news, self.last_news)
         self.log.info("all %d components ready; starting", len(self.expected))
+        if self.resume:
+            self._restore()
+            return
+        if self.config.checkpoint_every:
+            self._enter("barrier")  # checkpoint 0, the start, before any episode
         commands = [self._begin(self.pending.pop(0)) for _ in range(self.config.batch)]
         self._send(commands)
+        self._maybe_checkpoint()
+
+    def _enter(self, phase: str) -> None:
+        self.phase, self.phase_since = phase, time.monotonic()
+        if phase in ("recover", "restore"):
+            self.acks = {}
 
     def _begin(self, trial: int) -> list[int]:
         self.next_episode[trial] = 0
@@ -122,10 +175,112 @@ class Orchestrator(Component):
         return [trial, episode, int(e.evaluation), e.cap]
 
     def _send(self, commands: list[list[int]]) -> None:
-        if commands:
+        if self.phase != "run":
+            self.held += commands
+        elif commands:
+            self.outstanding.update(c[0] for c in commands)
             self.bus.publish(self.keys.episodes, encode("episodes", self.keys.run_id, trials=commands))
 
+    def _maybe_checkpoint(self) -> None:
+        """Take the checkpoint a barrier waits for once no episode is in flight."""
+        if self.phase != "barrier" or self.outstanding:
+            return
+        self._enter("acks")
+        number = self.checkpoints[-1][0] + 1 if self.checkpoints else 0
+        self.acks = {}
+        self.snapshot_taken = (number, self._own_state())
+        self.bus.publish(
+            self.keys.control, encode("control", self.keys.run_id, cmd="checkpoint", checkpoint=number)
+        )
+
+    def _own_state(self) -> dict:
+        now = time.monotonic()
+        return {
+            "pending": list(self.pending),
+            "next_episode": {str(t): e for t, e in self.next_episode.items()},
+            "held": [list(c) for c in self.held],
+            "elapsed": {str(t): now - s for t, s in self.started_at.items()},
+            "wall_time": {str(t): s for t, s in self.wall_time.items()},
+            "rows": [list(astuple(r)) for r in self.rows],
+            "env_steps": self.env_steps,
+            "episodes_done": self.episodes_done,
+            "next_checkpoint": self.next_checkpoint,
+        }
+
+    def _adopt(self, state: dict) -> None:
+        now = time.monotonic()
+        self.pending = list(state["pending"])
+        self.next_episode = {int(t): e for t, e in state["next_episode"].items()}
+        self.held = [list(c) for c in state["held"]]
+        self.started_at = {int(t): now - s for t, s in state["elapsed"].items()}
+        self.wall_time = {int(t): s for t, s in state["wall_time"].items()}
+        self.rows = [Row(*r) for r in state["rows"]]
+        self.env_steps, self.episodes_done = state["env_steps"], state["episodes_done"]
+        self.next_checkpoint = state["next_checkpoint"]
+        self.outstanding = set()
+        if self.progress is not None:
+            self.progress.n = self.episodes_done
+            self.progress.refresh()
+
+    def _restore(self) -> None:
+        """Roll every component back to the newest committed checkpoint."""
+        if not self.checkpoints:
+            raise RunError("a component was lost before the first checkpoint was committed")
+        number, manifest = self.checkpoints[-1]
+        self._enter("restore")
+        msg = encode(
+            "control",
+            self.keys.run_id,
+            cmd="restore",
+            checkpoint=number,
+            parts=manifest["parts"],
+            tick_base=time.time_ns(),
+        )
+        self.bus.publish(self.keys.control, msg)
+
+    def _on_ack(self, key: str, payload: bytes) -> None:
+        try:
+            msg = decode(payload, "ack", self.keys.run_id)
+            ident, op, number = field(msg, "id", str), field(msg, "op", str), field(msg, "checkpoint", int)
+            if ident not in self.expected:
+                raise ProtocolError("not a component of this run")
+        except ProtocolError as exc:
+            self.rejections.add(key, exc.reason)
+            return
+        if op == "checkpoint" and self.phase == "acks" and number == self.snapshot_taken[0]:
+            self.acks[ident] = field(msg, "sha", str)
+            if set(self.acks) == set(self.expected):
+                self._commit()
+        elif op == "restore" and self.phase == "restore" and number == self.checkpoints[-1][0]:
+            if "error" in msg:
+                self.log.warning(
+                    "checkpoint %d is unusable (%s); trying the one before", number, msg["error"]
+                )
+                self.checkpoints.pop()
+                self._restore()
+                return
+            self.acks[ident] = "ok"
+            if set(self.acks) == set(self.expected):
+                self._adopt(self.checkpoints[-1][1]["orchestrator"])
+                self.log.warning("every component is back at checkpoint %d; going on", number)
+                self._resume_run()
+
+    def _commit(self) -> None:
+        number, state = self.snapshot_taken
+        manifest = {"parts": dict(self.acks), "orchestrator": state, "config": self.config.to_dict()}
+        write_manifest(self.checkpoint_dir, number, manifest)
+        self.checkpoints = [*self.checkpoints[-1:], (number, manifest)]  # the newest two suffice
+        self._resume_run()
+
+    def _resume_run(self) -> None:
+        self._enter("run")
+        self.last_news = time.monotonic()
+        commands, self.held = self.held, []
+        self._send(commands)
+
     def _on_result(self, key: str, payload: bytes) -> None:
+        if self.phase in ("recover", "restore"):
+            return  # from before the rollback: the checkpoint's state supersedes it
         try:
             msg = decode(payload, "result", self.keys.run_id)
             results = []
@@ -145,6 +300,7 @@ class Orchestrator(Component):
         commands, released = [], []
         for trial, episode, steps, ret, disc, entries in results:
             e = self.schedule[episode]
+            self.outstanding.discard(trial)
             self.env_steps += steps
             self.episodes_done += 1
             if e.evaluation:
@@ -165,7 +321,12 @@ class Orchestrator(Component):
             released.append(trial)
             if self.pending:
                 commands.append(self._begin(self.pending.pop(0)))
+        every = self.config.checkpoint_every
+        if every and self.phase == "run" and self.episodes_done >= self.next_checkpoint:
+            self.next_checkpoint = (self.episodes_done // every + 1) * every
+            self._enter("barrier")
         self._send(commands)
+        self._maybe_checkpoint()
         if released:
             self.bus.publish(
                 self.keys.control, encode("control", self.keys.run_id, cmd="release", trials=released)
@@ -190,7 +351,14 @@ class Orchestrator(Component):
                 self._stop()
             return
         if self.running:
-            if now - self.last_news > self.timeout:
+            late = now - self.phase_since > self.timeout
+            if self.phase == "recover" and late:
+                missing = ", ".join(sorted(set(self.expected) - (self.ready & self.present)))
+                raise RunError(f"orchestrator: {missing} did not come back within {self.timeout:g} s")
+            if self.phase in ("acks", "restore") and late:
+                waiting = ", ".join(sorted(set(self.expected) - set(self.acks)))
+                raise RunError(f"orchestrator: no {self.phase} acknowledgement from {waiting}")
+            if self.phase in ("run", "barrier") and now - self.last_news > self.timeout:
                 raise RunError(f"orchestrator: no episode result from env-server for {self.timeout:g} s")
             return
         if now - self.announced > REANNOUNCE:

@@ -1,0 +1,98 @@
+"""Kill a component in the middle of a distributed run, bring it back: the results are
+those of a run without the fault. Plus the checkpoint files' own guarantees."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from conftest import moomdp, spawn
+
+from moomdp.checkpoint import CheckpointError, read_manifests, read_part, write_manifest, write_part
+
+RUN = ["--trials", "2", "--episodes", "150", "--eval-every", "50", "--seed", "4", "--checkpoint-every", "10"]
+
+
+@pytest.fixture(scope="module")
+def clean_csv(tmp_path_factory):
+    out = tmp_path_factory.mktemp("clean")
+    done = moomdp("run", "--loopback", *RUN, "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    return (out / "results.csv").read_text()
+
+
+def start(router, tmp_path, run_id):
+    common = ["--run-id", run_id, "--connect", router, "--timeout", "30"]
+    state = ["--state-dir", str(tmp_path / "state")]
+    cmds = {
+        "orchestrator": ["orchestrator", *common, *RUN, "--out", str(tmp_path / "out")],
+        "env-server": ["env-server", *common, *state],
+        **{f"miner-{i}": ["agent", "--agent", f"miner-{i}", *common, *state] for i in range(3)},
+    }
+    return cmds, {name: spawn(*cmd) for name, cmd in cmds.items()}
+
+
+@pytest.mark.parametrize("victim", ["miner-1", "env-server", "orchestrator"])
+def test_sigkill_and_restart_gives_the_results_of_a_clean_run(router, tmp_path, clean_csv, victim):
+    cmds, procs = start(router, tmp_path, f"kill-{victim}")
+    time.sleep(6)
+    assert procs[victim].poll() is None, "the run ended before the kill"
+    os.kill(procs[victim].pid, signal.SIGKILL)
+    procs[victim].wait()
+    time.sleep(0.5)
+    if victim == "orchestrator":
+        again = [
+            "orchestrator",
+            "--run-id",
+            "kill-orchestrator",
+            "--connect",
+            router,
+            "--resume",
+            str(tmp_path / "out"),
+        ]
+    else:
+        again = [*cmds[victim], "--resume"]
+    procs[victim] = spawn(*again)
+    for name, proc in procs.items():
+        _, err = proc.communicate(timeout=180)
+        assert proc.returncode == 0, (name, err)
+    assert (tmp_path / "out" / "results.csv").read_text() == clean_csv
+
+
+def test_run_supervises_and_restarts_a_killed_agent(tmp_path, clean_csv):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "moomdp", "run", *RUN, "--run-id", "supervised", "--out", str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(7)
+    subprocess.run(["pkill", "-9", "-f", "agent --agent miner-2 --run-id supervised"], check=True)
+    out, err = proc.communicate(timeout=180)
+    assert proc.returncode == 0, err
+    assert "miner-2 exited with code -9; restarting it" in err
+    assert (tmp_path / "results.csv").read_text() == clean_csv
+
+
+def test_damaged_checkpoints_are_detected_and_the_previous_one_is_used(tmp_path):
+    sha = write_part(tmp_path / "part.pkl", {"q": [1.0, 2.0]})
+    assert read_part(tmp_path / "part.pkl", sha) == {"q": [1.0, 2.0]}
+    (tmp_path / "part.pkl").write_bytes((tmp_path / "part.pkl").read_bytes()[:-3])  # truncated
+    with pytest.raises(CheckpointError, match="damaged"):
+        read_part(tmp_path / "part.pkl", sha)
+    with pytest.raises(CheckpointError, match="missing"):
+        read_part(tmp_path / "nope.pkl", sha)
+    write_manifest(tmp_path, 1, {"parts": {"a": "x"}})
+    write_manifest(tmp_path, 2, {"parts": {"a": "y"}})
+    newest = tmp_path / "checkpoint-000002.json"
+    newest.write_text(newest.read_text().replace('"y"', '"z"'))  # bit rot
+    (tmp_path / "checkpoint-000003.json").write_text('{"checkpoint": 3, "sha')  # a crash mid-write
+    intact, skipped = read_manifests(tmp_path)
+    assert intact == [(1, {"parts": {"a": "x"}})]
+    assert [s.split(" (")[0] for s in skipped] == [
+        "skipped damaged checkpoint checkpoint-000002.json",
+        "skipped damaged checkpoint checkpoint-000003.json",
+    ]
+    assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave no temporary behind
