@@ -16,7 +16,7 @@ from typing import Any
 import msgpack
 
 SCHEMA_VERSION = 1
-MAX_PAYLOAD = 16 * 1024 * 1024
+MAX_PAYLOAD = 4 * 1024 * 1024
 
 # done flags of a state entry
 RUNNING, TERMINAL, TRUNCATED = 0, 1, 2

@@ -1,15 +1,17 @@
 """Separate OS processes over a real Zenoh router on 127.0.0.1: the same numbers as
 loopback, whichever way the components are started, even under a flood of garbage."""
 
+import json
 import os
 import random
 import signal
 import time
 
+import msgpack
 import pytest
 from conftest import SMALL, moomdp, one_line_error, spawn
 
-from moomdp.protocol import Keys, encode
+from moomdp.protocol import MAX_PAYLOAD, Keys, encode
 from moomdp.zenoh_bus import ZenohBus, zenoh_config
 
 
@@ -30,36 +32,35 @@ def test_run_as_processes_matches_loopback(tmp_path, loopback_csv):
 
 
 def garbage(endpoint, run_id, seconds):
-    """Publish malformed messages on every key of the run for ``seconds``."""
+    """Publish malformed and hostile messages on every key of the run for ``seconds``:
+    random bytes, another schema version, another run, wrong types, stale steps,
+    actions for other agents and oversized payloads."""
     keys = Keys(run_id)
-    targets = [
-        keys.state,
-        keys.action("miner-0"),
-        keys.action("miner-1"),
-        keys.episodes,
-        keys.result,
-        keys.config,
-        keys.ready,
-        keys.control,
-    ]
+    kinds = {
+        keys.state: "state", keys.action("miner-0"): "action", keys.action("miner-1"): "action",
+        keys.action("intruder"): "action", keys.episodes: "episodes", keys.result: "result",
+        keys.config: "config", keys.ready: "ready", keys.control: "control", keys.ack: "ack",
+    }  # fmt: skip
     rng = random.Random(0)
     bus = ZenohBus(zenoh_config("client", [endpoint]))
-    sent = 0
+    sent = rounds = 0
     try:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            for key in targets:
-                bus.publish(key, rng.randbytes(rng.randrange(1, 64)))
-                bus.publish(
-                    key,
-                    encode(
-                        key.rsplit("/", 2)[-1] if "action" not in key else "action",
-                        "run",
-                        tick=-1,
-                        trials=[[0, 0, 0, 0, 0]],
-                    ),
-                )
-                sent += 2
+            for key, kind in kinds.items():
+                for payload in (
+                    rng.randbytes(rng.randrange(1, 64)),
+                    msgpack.packb({"v": 99, "kind": kind, "run": run_id}),
+                    encode(kind, "another-run", tick=1, trials=[]),
+                    encode(kind, run_id, tick="one", trials=7, id=3, cmd=[], config=None),
+                    encode(kind, run_id, agent="miner-1", tick=0, trials=[[0, 0, 0, 1, 0]]),  # stale
+                ):
+                    bus.publish(key, payload)
+                    sent += 1
+            rounds += 1
+            if rounds % 50 == 1:
+                bus.publish(keys.state, b"\x00" * (MAX_PAYLOAD + 1))
+                sent += 1
             time.sleep(0.001)
     finally:
         bus.close()
@@ -88,6 +89,12 @@ def test_components_started_by_hand_in_any_order_match_loopback(router, tmp_path
         assert proc.returncode == 0, (name, err)
     assert sent > 1000
     assert (tmp_path / "results.csv").read_text() == loopback_csv
+    rejected = json.loads((tmp_path / "summary.json").read_text())["rejected_messages"]
+    totals = {name: sum(counts.values()) for name, counts in rejected.items()}
+    assert set(totals) == {"orchestrator", "env-server", "miner-0", "miner-1", "miner-2"}
+    assert all(n > 100 for n in totals.values()), totals
+    assert rejected["env-server"]["moomdp/run/action/intruder unknown agent"] > 0
+    assert rejected["miner-0"]["moomdp/run/state oversized"] > 0
 
 
 def test_a_killed_agent_stops_the_run_with_its_name(router, tmp_path):

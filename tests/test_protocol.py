@@ -41,7 +41,7 @@ def test_round_trip_and_envelope_checks():
         msgpack.packb({"v": 99, "kind": "state", "run": "r1"}): "schema version",
         encode("action", "r1"): "wrong kind",
         encode("state", "r2"): "foreign run",
-        b"\x00" * (17 * 1024 * 1024): "oversized",
+        b"\x00" * (5 * 1024 * 1024): "oversized",
     }
     for payload, reason in cases.items():
         with pytest.raises(ProtocolError) as err:
