@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import subprocess
 import sys
 import time
@@ -90,9 +91,17 @@ def run_experiment(
             time.sleep(0.2)
             for item in list(running):
                 proc, part, where, started = item
-                if proc.poll() is None:
+                # wait4, not poll: it also gives the chunk's peak RSS (the whole run, in loopback)
+                pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+                if pid == 0:
                     continue
+                proc.returncode = os.waitstatus_to_exitcode(status)
                 running.remove(item)
+                usage_file = {
+                    "wall_seconds": time.monotonic() - started,
+                    "peak_rss_mib": usage.ru_maxrss / 1024,
+                }
+                (where / "usage.json").write_text(json.dumps(usage_file) + "\n")
                 if proc.returncode != 0:
                     raise RunError(
                         f"{part.algorithm} trials from {part.first_trial} failed; see {where}/log.txt"
@@ -143,13 +152,22 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
     (out / "table2.md").write_text("\n".join(lines) + "\n")
 
     ref = reference_curves()
-    wall = {}
+    usage = {}
     for alg in algorithms:
-        seconds = []
-        for part in (out / alg).glob("trials-*/summary.json"):
-            seconds += json.loads(part.read_text())["trial_seconds"].values()
-        wall[alg] = sum(seconds) / len(seconds) if seconds else float("nan")
-    lines = ["# Results beside the original (mean ± 95% CI over trials)", ""]
+        seconds, trials, peak = 0.0, 0, 0.0
+        for part in (out / alg).glob("trials-*/"):
+            config = json.loads((part / "config.json").read_text())
+            if (part / "usage.json").exists():
+                used = json.loads((part / "usage.json").read_text())
+                seconds, trials = seconds + used["wall_seconds"], trials + config["trials"]
+                peak = max(peak, used["peak_rss_mib"])
+        usage[alg] = (seconds / trials if trials else float("nan"), peak)
+    lines = [
+        "# Results beside the original (mean ± 95% CI over trials)",
+        "",
+        "(outside): this project's mean lies outside the original's 95% confidence interval.",
+        "",
+    ]
     for metric in ("discounted_return", "steps"):
         ours, theirs = curves(rows, metric), ref[metric]
         lines += [
@@ -166,8 +184,17 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
                 a = mine.get(ep)
                 b = orig.get(ep)
                 cell = lambda v: f"{v[0]:.1f} ± {v[1]:.1f} | {v[2]}" if v else "- | -"  # noqa: E731
-                lines.append(f"| {alg} | {ep} | {cell(a)} | {cell(b)} |")
+                outside = a and b and abs(a[0] - b[0]) > b[1]
+                lines.append(f"| {alg} | {ep} | {cell(a)}{' (outside)' if outside else ''} | {cell(b)} |")
         lines.append("")
-    lines += ["## wall time per trial", "", "| algorithm | seconds |", "|---|---|"]
-    lines += [f"| {alg} | {wall[alg]:.1f} |" for alg in algorithms]
+    lines += [
+        "## cost",
+        "",
+        "Wall time of the chunks divided by their trials (chunks of several trials run their trials",
+        "together, and several chunks run at once), and the largest peak RSS of a chunk's process.",
+        "",
+        "| algorithm | seconds per trial | peak RSS (MiB) |",
+        "|---|---|---|",
+    ]
+    lines += [f"| {alg} | {usage[alg][0]:.1f} | {usage[alg][1]:.0f} |" for alg in algorithms]
     (out / "summary.md").write_text("\n".join(lines) + "\n")
