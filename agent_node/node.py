@@ -7,7 +7,6 @@ action, also subscribes to ``joint``; no other node does.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from pathlib import Path
 
 from moomdp.agent import LearningAgent
@@ -27,8 +26,6 @@ class AgentNode(Participant):
     ) -> None:
         self.ident = agent_id
         super().__init__(bus, run_id, timeout, state_dir)
-        self.agents: dict[int, LearningAgent] = {}
-        self.released: set[int] = set()
         self.last_tick = 0
         self.joints: dict[int, tuple[int, int, tuple[int, ...]]] = {}  # trial -> (episode, step, u)
         self.deferred: tuple[str, bytes] | None = None  # a state that came before its joint
@@ -46,20 +43,10 @@ class AgentNode(Participant):
         if self.observes_joint:
             self.bus.subscribe(self.keys.joint, self._on_joint)
 
-    def release(self, trials: Sequence[int]) -> None:
-        for trial in trials:
-            self.agents.pop(trial, None)
-            self.released.add(trial)
+    def new_trial(self, trial: int) -> LearningAgent:
+        return LearningAgent(self.config, self.ident, trial, self.codec)
 
-    def snapshot(self) -> dict:
-        return {"agents": {t: a.snapshot() for t, a in self.agents.items()}, "released": set(self.released)}
-
-    def restore(self, state: dict, tick_base: int) -> None:
-        self.agents = {}
-        for trial, snap in state["agents"].items():
-            self.agents[trial] = LearningAgent(self.config, self.ident, trial, self.codec)
-            self.agents[trial].restore(snap)
-        self.released = set(state["released"])
+    def rewind(self, tick_base: int) -> None:
         self.last_tick, self.joints, self.deferred = tick_base, {}, None
 
     def _on_state(self, key: str, payload: bytes) -> None:
@@ -85,7 +72,7 @@ class AgentNode(Participant):
         self.last_tick = tick
         replies = []
         for trial, episode, step, evaluation, reward, done, state in entries:
-            agent = self.agents[trial]
+            agent = self.trials[trial]
             joint = joints[trial][2] if self.observes_joint and step else None
             action = agent.observe(episode, step, evaluation, reward, done, state, joint)
             replies.append((trial, episode, step, action, agent.learner.entries))
@@ -130,9 +117,9 @@ class AgentNode(Participant):
             raise ProtocolError("bad state entry")
         if trial not in config.trial_numbers or trial in self.released:
             raise ProtocolError("unknown or finished trial")
-        agent = self.agents.get(trial)
+        agent = self.trials.get(trial)
         if agent is None:
-            agent = self.agents[trial] = LearningAgent(config, self.ident, trial, self.codec)
+            agent = self.trials[trial] = self.new_trial(trial)
         if not agent.expects(episode, step):
             raise ProtocolError("step out of sequence")
         return trial, episode, step, evaluation, reward, done, self.codec.decode(objects)

@@ -165,7 +165,7 @@ def loopback_with_memory(config: RunConfig) -> tuple[dict, int]:
     def measuring_release(self, trials):
         if self.ident == "miner-0":
             for t in trials:
-                held[t] = self.agents[t].learner.memory_bytes()
+                held[t] = self.trials[t].learner.memory_bytes()
         release(self, trials)
 
     AgentNode.release = measuring_release

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any
 
 from moomdp.bus import Bus
 from moomdp.component import Participant, RunError
@@ -28,9 +27,7 @@ class EnvServer(Participant):
 
     def __init__(self, bus: Bus, run_id: str, timeout: float = 30.0, state_dir: Path | None = None) -> None:
         super().__init__(bus, run_id, timeout, state_dir)
-        self.envs: dict[int, TrialEnvironment] = {}
         self.active: dict[int, TrialEnvironment] = {}  # an episode in flight or ending
-        self.released: set[int] = set()  # finished trials, never to start again
         self.tick_no = 0
         self.in_tick: list[TrialEnvironment] = []
         self.replies: dict[str, dict[int, tuple[int, int]]] = {}
@@ -45,21 +42,10 @@ class EnvServer(Participant):
         self.action_range = {r.id: r.n_actions for r in config.roles}
         self.publish_joint = any(r.observes_joint for r in config.roles)
 
-    def release(self, trials: Any) -> None:
-        for trial in trials:
-            if trial not in self.active:
-                self.envs.pop(trial, None)
-                self.released.add(trial)
+    def new_trial(self, trial: int) -> TrialEnvironment:
+        return TrialEnvironment(self.domain, self.config.seed, trial)
 
-    def snapshot(self) -> dict:
-        return {"envs": {t: e.snapshot() for t, e in self.envs.items()}, "released": set(self.released)}
-
-    def restore(self, state: dict, tick_base: int) -> None:
-        self.envs = {}
-        for trial, snap in state["envs"].items():
-            self.envs[trial] = TrialEnvironment(self.domain, self.config.seed, trial)
-            self.envs[trial].restore(snap)
-        self.released = set(state["released"])
+    def rewind(self, tick_base: int) -> None:
         self.active, self.in_tick, self.replies = {}, [], {}
         self.tick_no = tick_base
 
@@ -75,17 +61,17 @@ class EnvServer(Participant):
             for trial, episode, _, _ in commands:
                 if trial not in self.config.trial_numbers or trial in self.released:
                     raise ProtocolError("unknown or finished trial")
-                env = self.envs.get(trial)
+                env = self.trials.get(trial)
                 if (env.episode if env else -1) + 1 != episode or trial in self.active:
                     raise ProtocolError("episode out of order")
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
             return
         for trial, episode, evaluation, cap in commands:
-            if trial not in self.envs:
-                self.envs[trial] = TrialEnvironment(self.domain, self.config.seed, trial)
-            self.envs[trial].start(episode, bool(evaluation), cap)
-            self.active[trial] = self.envs[trial]
+            if trial not in self.trials:
+                self.trials[trial] = self.new_trial(trial)
+            self.trials[trial].start(episode, bool(evaluation), cap)
+            self.active[trial] = self.trials[trial]
         if not self.in_tick:
             self._publish_tick()
 

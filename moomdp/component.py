@@ -86,6 +86,8 @@ class Participant(Component):
         self.log = logging.getLogger(f"moomdp.{self.ident}")
         self.rejections = Rejections(self.log)
         self.config: RunConfig | None = None
+        self.trials: dict[int, Any] = {}  # per-trial state, each with snapshot() / restore()
+        self.released: set[int] = set()  # finished trials, never to come back
         self._born = time.monotonic()
         bus.subscribe(self.keys.config, self._on_config)
         bus.subscribe(self.keys.control, self._on_control)
@@ -95,17 +97,32 @@ class Participant(Component):
     def configure(self, config: RunConfig) -> None:
         """Set up for ``config``; raise RunError if this component cannot take part."""
 
+    def new_trial(self, trial: int) -> Any:
+        """Fresh state for ``trial`` (its environment, or this agent's learner)."""
+        raise NotImplementedError
+
+    def rewind(self, tick_base: int) -> None:
+        """Drop what was in flight when rolling back; steps from now on are numbered
+        above ``tick_base``, so messages from before the rollback count as stale."""
+
     def release(self, trials: Sequence[int]) -> None:
         """Forget the state of finished ``trials``."""
+        for trial in trials:
+            self.trials.pop(trial, None)
+            self.released.add(trial)
 
-    def snapshot(self) -> Any:
+    def snapshot(self) -> dict:
         """This component's whole state, taken between episodes."""
-        raise NotImplementedError
+        return {"trials": {t: x.snapshot() for t, x in self.trials.items()}, "released": set(self.released)}
 
-    def restore(self, state: Any, tick_base: int) -> None:
-        """Roll back to a :meth:`snapshot`; steps from now on are numbered above
-        ``tick_base``, so messages from before the rollback count as stale."""
-        raise NotImplementedError
+    def restore(self, state: dict, tick_base: int) -> None:
+        """Roll back to a :meth:`snapshot`."""
+        self.trials = {}
+        for trial, snap in state["trials"].items():
+            self.trials[trial] = self.new_trial(trial)
+            self.trials[trial].restore(snap)
+        self.released = set(state["released"])
+        self.rewind(tick_base)
 
     def _checkpoint(self, msg: dict) -> None:
         number = field(msg, "checkpoint", int)

@@ -29,6 +29,15 @@ def one_line_error(proc: subprocess.CompletedProcess | subprocess.Popen, stderr:
     return lines[-1]
 
 
+def loopback_results(tmp_path_factory, args: list[str]) -> str:
+    """results.csv of ``moomdp run --loopback`` with ``args``: what every other way of
+    running the same command must reproduce."""
+    out = tmp_path_factory.mktemp("loopback")
+    done = moomdp("run", "--loopback", *args, "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    return (out / "results.csv").read_text()
+
+
 @pytest.fixture
 def endpoint():
     return f"tcp/127.0.0.1:{free_port()}"

@@ -9,7 +9,7 @@ import time
 
 import msgpack
 import pytest
-from conftest import SMALL, moomdp, one_line_error, spawn
+from conftest import SMALL, loopback_results, moomdp, one_line_error, spawn
 
 from moomdp.protocol import MAX_PAYLOAD, Keys, encode
 from moomdp.zenoh_bus import ZenohBus, zenoh_config
@@ -17,10 +17,7 @@ from moomdp.zenoh_bus import ZenohBus, zenoh_config
 
 @pytest.fixture(scope="module")
 def loopback_csv(tmp_path_factory):
-    out = tmp_path_factory.mktemp("loopback")
-    done = moomdp("run", "--loopback", *SMALL, "--out", str(out))
-    assert done.returncode == 0, done.stderr
-    return (out / "results.csv").read_text()
+    return loopback_results(tmp_path_factory, SMALL)
 
 
 def test_run_as_processes_matches_loopback(tmp_path, loopback_csv):

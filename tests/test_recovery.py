@@ -8,7 +8,7 @@ import sys
 import time
 
 import pytest
-from conftest import moomdp, spawn
+from conftest import loopback_results, spawn
 
 from moomdp.checkpoint import CheckpointError, read_manifests, read_part, write_manifest, write_part
 
@@ -17,10 +17,7 @@ RUN = ["--trials", "2", "--episodes", "150", "--eval-every", "50", "--seed", "4"
 
 @pytest.fixture(scope="module")
 def clean_csv(tmp_path_factory):
-    out = tmp_path_factory.mktemp("clean")
-    done = moomdp("run", "--loopback", *RUN, "--out", str(out))
-    assert done.returncode == 0, done.stderr
-    return (out / "results.csv").read_text()
+    return loopback_results(tmp_path_factory, RUN)
 
 
 def start(router, tmp_path, run_id):
