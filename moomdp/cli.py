@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import signal
 import sys
 from pathlib import Path
 
@@ -322,6 +323,9 @@ def main(argv: list[str] | None = None) -> int:
     from moomdp.zenoh_bus import BusError
 
     args = parser().parse_args(argv)
+    # SIGTERM ends a command like Ctrl-C does: through its finally blocks, so the
+    # processes it started are stopped too.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s"
     )

@@ -161,7 +161,7 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
                 used = json.loads((part / "usage.json").read_text())
                 seconds, trials = seconds + used["wall_seconds"], trials + config["trials"]
                 peak = max(peak, used["peak_rss_mib"])
-        usage[alg] = (seconds / trials if trials else float("nan"), peak)
+        usage[alg] = (f"{seconds / trials:.1f}", f"{peak:.0f}") if trials else ("-", "-")
     lines = [
         "# Results beside the original (mean ± 95% CI over trials)",
         "",
@@ -196,5 +196,5 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
         "| algorithm | seconds per trial | peak RSS (MiB) |",
         "|---|---|---|",
     ]
-    lines += [f"| {alg} | {usage[alg][0]:.1f} | {usage[alg][1]:.0f} |" for alg in algorithms]
+    lines += [f"| {alg} | {usage[alg][0]} | {usage[alg][1]} |" for alg in algorithms]
     (out / "summary.md").write_text("\n".join(lines) + "\n")

@@ -23,6 +23,8 @@ from dataclasses import astuple
 from pathlib import Path
 from typing import Any
 
+import msgpack
+
 from moomdp.bus import Bus
 from moomdp.checkpoint import read_manifests, write_manifest
 from moomdp.component import Component, RunError, claim, config_digest
@@ -59,6 +61,7 @@ class Orchestrator(Component):
         self.expected = {"env-server": "env-server", **{a: "agent" for a in config.agent_ids}}
         self.digest = config_digest(config)
         self.ready: set[str] = set()
+        self.refused: dict[str, str] = {}  # components that answered, but cannot take part
         self.present: set[str] = set()
         self.running = False
         self.stopping = 0.0  # when the stop was first sent
@@ -135,8 +138,11 @@ class Orchestrator(Component):
             if self.expected.get(ident) != role:
                 raise ProtocolError("not a component of this run")
             if field(msg, "config", str) != self.digest:
+                self.refused[ident] = "it runs another configuration"
                 raise ProtocolError("runs another configuration")
         except ProtocolError as exc:
+            if exc.reason == "schema version" and isinstance(msg := _envelope(payload), dict):
+                self.refused[str(msg.get("id"))] = f"it speaks schema version {msg.get('v')}"
             self.rejections.add(key, exc.reason)
             return
         self.ready.add(ident)
@@ -364,7 +370,11 @@ class Orchestrator(Component):
         if now - self.announced > REANNOUNCE:
             self._announce()
         if now - self.last_news > self.timeout:
-            missing = sorted(f"{i} ({r})" for i, r in self.expected.items() if i not in self.ready)
+            missing = sorted(
+                f"{i} ({r}{'; ' + self.refused[i] if i in self.refused else ''})"
+                for i, r in self.expected.items()
+                if i not in self.ready
+            )
             raise RunError(
                 f"orchestrator: timed out after {self.timeout:g} s waiting for "
                 f"{', '.join(missing)} to join run {self.config.run_id}"
@@ -391,6 +401,14 @@ class Orchestrator(Component):
         self.stopping = time.monotonic()
         self.bus.publish(self.keys.control, encode("control", self.keys.run_id, cmd="abort", reason=reason))
         self.finished = not self.present
+
+
+def _envelope(payload: bytes) -> Any:
+    """The raw map of a message whose envelope failed the checks, for the error text."""
+    try:
+        return msgpack.unpackb(payload)
+    except Exception:  # any garbage: there is simply nothing to report
+        return None
 
 
 def write_outputs(out: Path, config: RunConfig, rows: list[Row], summary: dict[str, Any]) -> None:

@@ -211,3 +211,16 @@ def test_learning_cap_truncates_learning_episodes():
     orch = run_loopback(config)
     assert orch.episodes_done == 22
     assert orch.env_steps - sum(r.steps for r in orch.rows) == 20 * 3  # every learning episode cut at 3
+
+
+def test_a_component_of_another_schema_or_configuration_is_named_when_refused():
+    bus = LoopbackBus()
+    config = RunConfig(run_id="t", trials=1, episodes=5)
+    comps = [Orchestrator(bus, config, timeout=0.5), EnvServer(bus, "t"), AgentNode(bus, "t", "miner-0")]
+    keys = Keys("t")
+    bus.publish(keys.ready, msgpack.packb({"v": 2, "kind": "ready", "run": "t", "id": "miner-1"}))
+    bus.publish(keys.ready, encode("ready", "t", role="agent", id="miner-2", config="0123456789abcdef"))
+    with pytest.raises(RunError) as err:
+        serve(bus, comps)
+    assert "miner-1 (agent; it speaks schema version 2)" in str(err.value)
+    assert "miner-2 (agent; it runs another configuration)" in str(err.value)

@@ -20,11 +20,11 @@ def clean_csv(tmp_path_factory):
     return loopback_results(tmp_path_factory, RUN)
 
 
-def start(router, tmp_path, run_id):
+def start(router, tmp_path, run_id, run=RUN):
     common = ["--run-id", run_id, "--connect", router, "--timeout", "30"]
     state = ["--state-dir", str(tmp_path / "state")]
     cmds = {
-        "orchestrator": ["orchestrator", *common, *RUN, "--out", str(tmp_path / "out")],
+        "orchestrator": ["orchestrator", *common, *run, "--out", str(tmp_path / "out")],
         "env-server": ["env-server", *common, *state],
         **{f"miner-{i}": ["agent", "--agent", f"miner-{i}", *common, *state] for i in range(3)},
     }
@@ -54,6 +54,31 @@ def test_sigkill_and_restart_gives_the_results_of_a_clean_run(router, tmp_path, 
     procs[victim] = spawn(*again)
     for name, proc in procs.items():
         _, err = proc.communicate(timeout=180)
+        assert proc.returncode == 0, (name, err)
+    assert (tmp_path / "out" / "results.csv").read_text() == clean_csv
+
+
+def test_killing_the_orchestrator_while_checkpoints_are_written(router, tmp_path, clean_csv):
+    # a checkpoint after every episode: the kills land in the middle of writing one
+    # (parts written, manifest not yet) about as often as between two
+    every_episode = [*RUN[:-1], "1"]
+    cmds, procs = start(router, tmp_path, "kill-mid-write", every_episode)
+    resume = [
+        "orchestrator",
+        "--run-id",
+        "kill-mid-write",
+        "--connect",
+        router,
+        "--resume",
+        str(tmp_path / "out"),
+    ]
+    for delay in (4.0, 2.5):
+        time.sleep(delay)
+        os.kill(procs["orchestrator"].pid, signal.SIGKILL)
+        procs["orchestrator"].wait()
+        procs["orchestrator"] = spawn(*resume)
+    for name, proc in procs.items():
+        _, err = proc.communicate(timeout=240)
         assert proc.returncode == 0, (name, err)
     assert (tmp_path / "out" / "results.csv").read_text() == clean_csv
 
