@@ -90,6 +90,7 @@ def test_components_started_by_hand_in_any_order_match_loopback(router, tmp_path
     totals = {name: sum(counts.values()) for name, counts in rejected.items()}
     assert set(totals) == {"orchestrator", "env-server", "miner-0", "miner-1", "miner-2"}
     assert all(n > 100 for n in totals.values()), totals
+    print(f"sent {sent} hostile messages; rejected per component: {totals}")
     assert rejected["env-server"]["moomdp/run/action/intruder unknown agent"] > 0
     assert rejected["miner-0"]["moomdp/run/state oversized"] > 0
 
