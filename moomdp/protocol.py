@@ -136,7 +136,13 @@ def int_row(row: Any, length: int, what: str) -> tuple[int, ...]:
 
 
 class Rejections:
-    """Counts invalid messages per (key, reason) and logs each kind once."""
+    """Counts invalid messages per (key, reason) and logs each kind once.
+
+    Keys come from the sender (``action/<anything>``), so past ``MAX_KINDS`` kinds new
+    keys are counted together: a flood of made-up keys cannot grow the table.
+    """
+
+    MAX_KINDS = 256
 
     def __init__(self, logger: logging.Logger) -> None:
         self.logger = logger
@@ -144,6 +150,8 @@ class Rejections:
 
     def add(self, key: str, reason: str) -> None:
         kind = (key, reason)
+        if kind not in self.counts and len(self.counts) >= self.MAX_KINDS:
+            kind = ("(other keys)", reason)
         if kind not in self.counts:
             self.logger.warning("rejected a message on %s: %s (further ones only counted)", key, reason)
         self.counts[kind] += 1

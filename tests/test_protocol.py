@@ -67,3 +67,15 @@ def test_config_round_trip_is_strict():
         RunConfig.from_dict({**config.to_dict(), "trials": "3"})
     with pytest.raises(ConfigError, match="preset must be one of"):
         RunConfig(preset="nope")
+
+
+def test_rejection_counts_stay_bounded_under_made_up_keys():
+    import logging
+
+    from moomdp.protocol import Rejections
+
+    r = Rejections(logging.getLogger("test"))
+    for i in range(10_000):
+        r.add(f"moomdp/r/action/intruder-{i}", "unknown agent")
+    assert len(r.counts) == Rejections.MAX_KINDS + 1
+    assert r.total == 10_000 and r.counts[("(other keys)", "unknown agent")] == 10_000 - Rejections.MAX_KINDS
