@@ -85,7 +85,8 @@ class Orchestrator(Component):
         self.outstanding: set[int] = set()  # trials whose episode is out and not reported
         self.checkpoints: list[tuple[int, dict]] = []  # committed, oldest first
         self.next_checkpoint = config.checkpoint_every
-        self.acks: dict[str, str] = {}
+        self.acks: dict[str, str] = {}  # component -> its part's checksum, or "ok" once restored
+        self.snapshot_taken: tuple[int, dict] = (-1, {})  # the checkpoint being written, own state
         self.resume = resume
         if resume:
             self.checkpoints, skipped = read_manifests(self.checkpoint_dir)
