@@ -165,7 +165,10 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
     lines = [
         "# Results beside the original (mean ± 95% CI over trials)",
         "",
-        "(outside): this project's mean lies outside the original's 95% confidence interval.",
+        "(outside): this project's mean lies outside the original's 95% confidence interval, but the",
+        "two intervals overlap: a gap within what this run's trials can tell apart from chance.",
+        "(disjoint): the two intervals do not overlap: a real difference. For what was checked",
+        "(preset, episode-start permutation) see the README, *The experiment against the paper*.",
         "",
     ]
     for metric in ("discounted_return", "steps"):
@@ -183,9 +186,11 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
             for ep in sorted({e for e in (*CHECKPOINTS, last) if e is not None and e <= (last or 0)}):
                 a = mine.get(ep)
                 b = orig.get(ep)
-                cell = lambda v: f"{v[0]:.1f} ± {v[1]:.1f} | {v[2]}" if v else "- | -"  # noqa: E731
-                outside = a and b and abs(a[0] - b[0]) > b[1]
-                lines.append(f"| {alg} | {ep} | {cell(a)}{' (outside)' if outside else ''} | {cell(b)} |")
+                gap = abs(a[0] - b[0]) if a and b else 0.0
+                flag = " (disjoint)" if b and gap > a[1] + b[1] else " (outside)" if b and gap > b[1] else ""
+                mine_cell = f"{a[0]:.1f} ± {a[1]:.1f}{flag} | {a[2]}" if a else "- | -"
+                orig_cell = f"{b[0]:.1f} ± {b[1]:.1f} | {b[2]}" if b else "- | -"
+                lines.append(f"| {alg} | {ep} | {mine_cell} | {orig_cell} |")
         lines.append("")
     lines += [
         "## cost",
