@@ -107,6 +107,7 @@ def parser() -> argparse.ArgumentParser:
     exp.set_defaults(trials=70, episodes=5000, time_limit=5000.0, out=Path("moomdp-experiment"))
 
     router = sub.add_parser("router", help="a Zenoh router for the components to meet at")
+    router.add_argument("--run-id", help="accepted as by every component, though one router serves every run")
     _add_bus(router, run_id=False)
 
     env = sub.add_parser("env-server", help="the environment server")
