@@ -34,6 +34,7 @@ from moomdp.results import Row
 from moomdp.schedule import trial_schedule
 
 REANNOUNCE = 0.5
+REPORT_GRACE = 2.0
 
 
 class Orchestrator(Component):
@@ -64,7 +65,9 @@ class Orchestrator(Component):
         self.refused: dict[str, str] = {}  # components that answered, but cannot take part
         self.present: set[str] = set()
         self.running = False
-        self.stopping = 0.0  # when the stop was first sent
+        self.stopping = 0.0  # when the stop (or abort) was first sent
+        self.awaiting_reports = False  # after a stop: each component's report comes last
+        self.all_left = 0.0  # when the last component left
         self.pending = list(config.trial_numbers)  # trials not started, in order
         self.next_episode: dict[int, int] = {}  # trials in flight -> episode awaited
         self.started_at: dict[int, float] = {}
@@ -112,7 +115,7 @@ class Orchestrator(Component):
         if alive:
             self._announce()
         elif self.stopping:
-            self.finished = not self.present
+            self._check_done()
         elif self.running and self.expected.get(ident) == role:
             if not self.config.checkpoint_every:
                 raise RunError(f"{ident} ({role}) left the run before it ended")
@@ -131,6 +134,8 @@ class Orchestrator(Component):
             self.rejections.add(key, exc.reason)
             return
         self.reports[ident] = {"rejected": dict(rejected), "dropped": msg.get("dropped", 0)}
+        if self.stopping:
+            self._check_done()
 
     def _on_ready(self, key: str, payload: bytes) -> None:
         try:
@@ -346,11 +351,24 @@ class Orchestrator(Component):
 
     def _stop(self) -> None:
         """Ask everyone to stop; the orchestrator leaves last, once all have left."""
+        self.awaiting_reports = True
         self.bus.publish(self.keys.control, encode("control", self.keys.run_id, cmd="stop"))
-        self.finished = not self.present
+        self._check_done()
+
+    def _check_done(self) -> None:
+        """Finished once every component has left and, after a stop, sent its report
+        (which may come after its token has gone; one that died sends none, so waiting
+        for it ends after REPORT_GRACE)."""
+        if self.present:
+            return
+        self.all_left = self.all_left or time.monotonic()
+        reported = set(self.reports) >= set(self.expected)
+        waited = time.monotonic() - self.all_left > REPORT_GRACE
+        self.finished = not self.awaiting_reports or reported or waited
 
     def tick(self, now: float) -> None:
         if self.stopping:
+            self._check_done()
             if now - self.stopping > self.timeout:
                 raise RunError(f"orchestrator: {', '.join(sorted(self.present))} did not stop")
             if now - self.announced > REANNOUNCE:
@@ -401,7 +419,7 @@ class Orchestrator(Component):
         self.running = False
         self.stopping = time.monotonic()
         self.bus.publish(self.keys.control, encode("control", self.keys.run_id, cmd="abort", reason=reason))
-        self.finished = not self.present
+        self._check_done()
 
 
 def _envelope(payload: bytes) -> Any:
