@@ -1,8 +1,7 @@
 """Pinned numbers: a change that alters any learner's results, in any mode, fails here
 even though every mode would still agree with every other.
 
-The digests are those of results.csv for a small run of each algorithm; the first
-DOO-Q row was also checked by hand against the first version of this code. Update them
+The digests are those of results.csv for a small run of each algorithm. Update them
 only for a change meant to alter the results, and say why in its commit.
 """
 
