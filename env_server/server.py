@@ -58,9 +58,11 @@ class EnvServer(Participant):
             commands = [int_row(c, 4, "episode command") for c in field(msg, "trials", tuple)]
             if len({c[0] for c in commands}) != len(commands):
                 raise ProtocolError("duplicate trial")
-            for trial, episode, _, _ in commands:
+            for trial, episode, evaluation, cap in commands:
                 if trial not in self.config.trial_numbers or trial in self.released:
                     raise ProtocolError("unknown or finished trial")
+                if evaluation not in (0, 1) or cap < 0:
+                    raise ProtocolError("bad episode command")
                 env = self.trials.get(trial)
                 if (env.episode if env else -1) + 1 != episode or trial in self.active:
                     raise ProtocolError("episode out of order")
