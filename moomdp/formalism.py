@@ -66,7 +66,10 @@ class Rule:
     prob: float = 1.0
 
     def holds(self, state: State, agent: int) -> bool:
-        return all(term(state, agent) == want for term, want in self.condition)
+        for term, want in self.condition:  # a loop, not all(): this runs for every move
+            if term(state, agent) != want:
+                return False
+        return True
 
 
 Reward = Callable[[Sequence[int], State, Counter], float]
