@@ -29,7 +29,6 @@ import threading
 import time
 from pathlib import Path
 
-from moomdp.cli import EXPERIMENT_FLAGS
 from moomdp.config import RunConfig
 from moomdp.launch import free_port, run_loopback, run_processes, wait_for_port
 from moomdp.protocol import encode
@@ -93,10 +92,6 @@ def round_trip_floor(n: int) -> tuple[float, int]:
         router.wait(10)
 
 
-def _args(config: RunConfig) -> list[str]:
-    return [a for flag, (name, *_) in EXPERIMENT_FLAGS.items() for a in (flag, str(getattr(config, name)))]
-
-
 def distributed(config: RunConfig, rss: dict[str, int] | None = None) -> dict:
     """Run ``config`` as processes; return its summary (and fill ``rss``: peak KiB)."""
     stop = threading.Event()
@@ -118,7 +113,7 @@ def distributed(config: RunConfig, rss: dict[str, int] | None = None) -> dict:
 
     with tempfile.TemporaryDirectory() as out:
         try:
-            run_processes(config, Path(out), 60.0, _args(config), watch if rss is not None else None)
+            run_processes(config, Path(out), 60.0, watch if rss is not None else None)
         finally:
             stop.set()
         return json.loads((Path(out) / "summary.json").read_text())

@@ -30,6 +30,9 @@ class Token(ABC):
 class Bus(ABC):
     """A publish/subscribe bus with liveliness tokens."""
 
+    dropped: int = 0
+    """Samples dropped because the dispatch queue was full."""
+
     @abstractmethod
     def publish(self, key: str, payload: bytes) -> None:
         """Send ``payload`` to every subscription matching ``key``; never drops it."""

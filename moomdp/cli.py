@@ -154,11 +154,9 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
     return RunConfig(**{name: getattr(args, name) for name, *_ in EXPERIMENT_FLAGS.values()})
 
 
-def _experiment_args(config: RunConfig) -> list[str]:
-    args = []
-    for flag, (name, *_) in EXPERIMENT_FLAGS.items():
-        args += [flag, str(getattr(config, name))]
-    return args
+def config_flags(config: RunConfig) -> list[str]:
+    """The command-line flags that give ``config`` (the inverse of config_from_args)."""
+    return [a for flag, (name, *_) in EXPERIMENT_FLAGS.items() for a in (flag, str(getattr(config, name)))]
 
 
 def _open_bus(args: argparse.Namespace, mode: str = "client"):
@@ -210,7 +208,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
         from moomdp.launch import run_processes
         from moomdp.results import read_results
 
-        run_processes(config, args.out, args.timeout, _experiment_args(config))
+        run_processes(config, args.out, args.timeout)
         rows = read_results(args.out / "results.csv")
     _report(rows, config, args.out)
 

@@ -178,7 +178,7 @@ class Participant(Component):
             return
         if cmd == "stop":
             self.finished = True
-            dropped = getattr(self.bus, "dropped", 0)
+            dropped = self.bus.dropped
             report = encode(
                 "report", self.keys.run_id, id=self.ident, rejected=self.rejections.summary(), dropped=dropped
             )

@@ -57,7 +57,7 @@ class TrialEnvironment:
         self.ret += reward
         self.reward = reward
         self.step += 1
-        if self.domain.is_terminal(self.state):
+        if self.domain.terminal(self.state):
             self.done = TERMINAL
         elif self.cap and self.step >= self.cap:
             self.done = TRUNCATED

@@ -58,6 +58,8 @@ def run_experiment(
     flags: Sequence[str],
 ) -> list[Row]:
     """Run (or resume) every algorithm; write the merged results and the reports."""
+    from moomdp.cli import config_flags
+
     todo = []
     for algorithm in algorithms:
         for part in chunks(dataclasses.replace(base, algorithm=algorithm, run_id=f"exp-{algorithm}"), chunk):
@@ -81,7 +83,7 @@ def run_experiment(
                     "moomdp",
                     "run",
                     *(["--loopback"] if loopback else []),
-                    *_flags(part),
+                    *config_flags(part),
                     *flags,
                     "--out",
                     str(where),
@@ -124,12 +126,6 @@ def run_experiment(
     write_results(out / "results.csv", rows)
     write_reports(rows, base, algorithms, out)
     return rows
-
-
-def _flags(config: RunConfig) -> list[str]:
-    from moomdp.cli import EXPERIMENT_FLAGS
-
-    return [a for flag, (name, *_) in EXPERIMENT_FLAGS.items() for a in (flag, str(getattr(config, name)))]
 
 
 def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], out: Path) -> None:

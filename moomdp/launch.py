@@ -9,7 +9,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -101,7 +101,6 @@ def run_processes(
     config: RunConfig,
     out: Path,
     timeout: float,
-    experiment_args: Sequence[str],
     started: Callable[[dict[str, subprocess.Popen]], None] | None = None,
 ) -> None:
     """Start a router, the env server, one agent per miner and the orchestrator as
@@ -111,6 +110,8 @@ def run_processes(
     Raises:
         RunError: a process failed (named), or a wait timed out.
     """
+    from moomdp.cli import config_flags
+
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     cli = [sys.executable, "-m", "moomdp"]
     bus_args = ["--run-id", config.run_id, "--connect", endpoint, "--timeout", str(timeout)]
@@ -122,14 +123,14 @@ def run_processes(
         commands = {
             "env-server": [*cli, "env-server", *bus_args, *state],
             **{agent: [*cli, "agent", "--agent", agent, *bus_args, *state] for agent in config.agent_ids},
-            "orchestrator": [*cli, "orchestrator", *bus_args, *experiment_args, "--out", str(out)],
+            "orchestrator": [*cli, "orchestrator", *bus_args, *config_flags(config), "--out", str(out)],
         }
         for name, command in commands.items():
             procs[name] = subprocess.Popen(command)
         if started is not None:
             started(procs)
         restarts = dict.fromkeys(commands, 0)
-        while procs["orchestrator"].poll() not in (0,):
+        while procs["orchestrator"].poll() != 0:
             for name, proc in procs.items():
                 if name == "router" or proc.poll() in (None, 0):
                     continue
