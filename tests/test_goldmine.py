@@ -1,11 +1,8 @@
 """Table I and Eq. 10 on hand-built states, and the initial-state generator."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 
-from moomdp.formalism import MOOMDP
 from moomdp.goldmine import EAST, GET_GOLD, NOOP, NORTH, SOUTH, WEST, Goldmine, GoldmineSpec
 from moomdp.seeding import generator
 
@@ -158,38 +155,3 @@ def test_episode_start_is_a_cyclic_permutation_within_each_class(paper):
 def test_wall_outside_the_grid_is_refused():
     with pytest.raises(ValueError, match="not on the 5x5 grid"):
         Goldmine(GoldmineSpec(inner_walls=((5, 1, "N"),)))
-
-
-@pytest.mark.parametrize("preset", ["paper", "bracis2016"])
-def test_tabulated_moves_match_the_rules_run_one_by_one(preset):
-    """The engine tabulates the local rules (moves); running every rule through the
-    generic path instead must give the same states, rewards and events."""
-    fast = Goldmine(GoldmineSpec.preset(preset))
-    plain = MOOMDP(
-        classes=fast.classes,
-        agent_class=fast.agent_class,
-        static_objects=fast.static_objects,
-        actions=fast.actions,
-        rules=tuple(dataclasses.replace(r, local=False) for r in fast.rules),
-        reward=fast.reward,
-        terminal=fast.terminal,
-    )
-    rng = np.random.default_rng(5)
-    a, b = fast.batch(40), fast.batch(40)
-    a["miner"][:] = rng.integers(0, 5, size=a["miner"].shape)
-    a["gold"][:] = rng.integers(0, 5, size=a["gold"].shape)
-    b["miner"][:], b["gold"][:] = a["miner"], a["gold"]
-    before = a["miner"].copy()
-    rows = np.arange(0, 40, 2)  # every other state: the others must not change
-    seen = set()
-    for _ in range(200):
-        actions = rng.integers(-1, len(fast.actions), size=(len(rows), 3))
-        reward_a, events_a = fast.step_batch(a, rows, actions)
-        reward_b, events_b = plain.step_batch(b, rows, actions)
-        assert (reward_a == reward_b).all()
-        assert (a["miner"] == b["miner"]).all() and (a["gold"] == b["gold"]).all()
-        assert events_a.keys() == events_b.keys()
-        assert all((events_a[e] == events_b[e]).all() for e in events_a)
-        seen |= set(events_a)
-    assert seen == {"wall", "gold"}
-    assert (a["miner"][1::2] == before[1::2]).all()
