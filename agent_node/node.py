@@ -7,16 +7,13 @@ action, also subscribes to ``joint``; no other node does.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
-
-import numpy as np
 
 from moomdp.agent import LearningAgent
 from moomdp.bus import Bus
 from moomdp.component import Participant, RunError
 from moomdp.config import RunConfig
-from moomdp.protocol import ACTION, COUNT, FLAG, FLOAT, INT, ProtocolError, column, decode, encode, field
+from moomdp.protocol import ProtocolError, decode, encode, field, int_row
 
 
 class AgentNode(Participant):
@@ -42,19 +39,19 @@ class AgentNode(Participant):
                 f"(its agents are {', '.join(config.agent_ids)})"
             )
         self.codec = LearningAgent.codec(config)
-        self.agent_role = config.roles[config.agent_ids.index(self.ident)]
-        self.observes_joint = self.agent_role.observes_joint
+        self.observes_joint = config.roles[config.agent_ids.index(self.ident)].observes_joint
         if self.observes_joint:
             self.bus.subscribe(self.keys.joint, self._on_joint)
 
     def new_trial(self, trial: int) -> LearningAgent:
-        return LearningAgent(self.config, self.ident, trial)
+        return LearningAgent(self.config, self.ident, trial, self.codec)
 
     def rewind(self, tick_base: int) -> None:
         self.last_tick, self.joints, self.deferred = tick_base, {}, None
 
     def _on_state(self, key: str, payload: bytes) -> None:
-        if self.config is None:
+        config = self.config
+        if config is None:
             self.rejections.add(key, "state before the configuration")
             return
         try:
@@ -62,81 +59,67 @@ class AgentNode(Participant):
             tick = field(msg, "tick", int)
             if tick <= self.last_tick:
                 raise ProtocolError("stale tick")
-            trials, episodes, steps, evaluations, rewards, dones, codes = self._parse(msg)
+            entries = [self._parse(e, config) for e in field(msg, "trials", tuple)]
+            if len({e[0] for e in entries}) != len(entries):
+                raise ProtocolError("duplicate trial")
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
             return
         joints = self.joints
-        if self.observes_joint and any(
-            joints.get(t, ())[:2] != (e, k - 1) for t, e, k in zip(trials, episodes, steps) if k
-        ):
+        if self.observes_joint and any(joints.get(e[0], ())[:2] != (e[1], e[2] - 1) for e in entries if e[2]):
             self.deferred = (key, payload)  # u_{k-1} is still on its way
             return
         self.last_tick = tick
-        keys = LearningAgent.keys(self.codec, self.agent_role, codes)
-        actions, entries = [], []
-        for trial, episode, step, evaluation, reward, done, state_key in zip(
-            trials, episodes, steps, evaluations, rewards, dones, keys
-        ):
+        replies = []
+        for trial, episode, step, evaluation, reward, done, state in entries:
             agent = self.trials[trial]
             joint = joints[trial][2] if self.observes_joint and step else None
-            actions.append(agent.observe(episode, step, evaluation, reward, done, state_key, joint))
-            entries.append(agent.learner.entries)
-        reply = encode(
-            "action",
-            self.keys.run_id,
-            agent=self.ident,
-            tick=tick,
-            trial=msg["trial"],
-            episode=msg["episode"],
-            step=msg["step"],
-            action=np.array(actions, dtype=ACTION).tobytes(),
-            entries=np.array(entries, dtype=COUNT).tobytes(),
+            action = agent.observe(episode, step, evaluation, reward, done, state, joint)
+            replies.append((trial, episode, step, action, agent.learner.entries))
+        self.bus.publish(
+            self.action_key,
+            encode("action", self.keys.run_id, agent=self.ident, tick=tick, trials=replies),
         )
-        self.bus.publish(self.action_key, reply)
 
     def _on_joint(self, key: str, payload: bytes) -> None:
         spec = self.config.spec
         try:
             msg = decode(payload, "joint", self.keys.run_id)
-            trials = column(msg, "trial", INT)
-            n = len(trials)
-            episodes, steps = column(msg, "episode", INT, n), column(msg, "step", INT, n)
-            joint = column(msg, "joint", ACTION, n * spec.miners).reshape(n, spec.miners)
-            if ((joint < 0) | (joint >= spec.n_actions)).any():
-                raise ProtocolError("joint action out of range")
-        except ProtocolError as exc:
-            self.rejections.add(key, exc.reason)
+            entries = [int_row(e[:3], 3, "joint entry") + (e[3],) for e in field(msg, "trials", tuple)]
+            for _, _, _, joint in entries:
+                if len(int_row(joint, spec.miners, "joint action")) and not all(
+                    0 <= a < spec.n_actions for a in joint
+                ):
+                    raise ProtocolError("joint action out of range")
+        except (ProtocolError, TypeError, IndexError):
+            self.rejections.add(key, "bad joint message")
             return
-        for trial, episode, step, u in zip(*(c.tolist() for c in (trials, episodes, steps, joint))):
-            self.joints[trial] = (episode, step, tuple(u))
+        for trial, episode, step, joint in entries:
+            self.joints[trial] = (episode, step, joint)
         if self.deferred is not None:
             state_key, state_payload = self.deferred
             self.deferred = None
             self._on_state(state_key, state_payload)
 
-    def _parse(self, msg: dict) -> tuple:
-        """Validate a state message's columns; return them as lists, with the codes."""
-        trials = column(msg, "trial", INT).tolist()
-        n = len(trials)
-        episodes, steps, evaluations, dones = (
-            column(msg, name, dtype, n).tolist()
-            for name, dtype in (("episode", INT), ("step", INT), ("evaluation", FLAG), ("done", FLAG))
-        )
-        rewards = column(msg, "reward", FLOAT, n).tolist()
-        # lists, not arrays: a few trials are the common case, where numpy's calls cost most
-        if max(evaluations, default=0) > 1 or max(dones, default=0) > 2 or not math.isfinite(sum(rewards)):
+    def _parse(self, entry: object, config: RunConfig) -> tuple:
+        """Validate one state entry; return it with the objects as id-less rows."""
+        if not isinstance(entry, tuple) or len(entry) != 7:
             raise ProtocolError("bad state entry")
-        codes = self.codec.parse(msg.get("objects"), n)
-        if len(set(trials)) != n:
-            raise ProtocolError("duplicate trial")
-        numbers = self.config.trial_numbers
-        for trial, episode, step in zip(trials, episodes, steps):
-            if trial not in numbers or trial in self.released:
-                raise ProtocolError("unknown or finished trial")
-            agent = self.trials.get(trial)
-            if agent is None:
-                agent = self.trials[trial] = self.new_trial(trial)
-            if not agent.expects(episode, step):
-                raise ProtocolError("step out of sequence")
-        return trials, episodes, steps, [e == 1 for e in evaluations], rewards, dones, codes
+        trial, episode, step, evaluation, reward, done, objects = entry
+        if not (
+            type(trial) is int
+            and type(episode) is int
+            and type(step) is int
+            and isinstance(evaluation, bool)
+            and isinstance(reward, float)
+            and done in (0, 1, 2)
+        ):
+            raise ProtocolError("bad state entry")
+        if trial not in config.trial_numbers or trial in self.released:
+            raise ProtocolError("unknown or finished trial")
+        agent = self.trials.get(trial)
+        if agent is None:
+            agent = self.trials[trial] = self.new_trial(trial)
+        if not agent.expects(episode, step):
+            raise ProtocolError("step out of sequence")
+        return trial, episode, step, evaluation, reward, done, self.codec.decode(objects)

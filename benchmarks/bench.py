@@ -29,22 +29,16 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
-
 from moomdp.config import RunConfig
 from moomdp.launch import free_port, run_loopback, run_processes, wait_for_port
-from moomdp.protocol import FLAG, FLOAT, INT, encode
+from moomdp.protocol import encode
 
 PING, PONG = "bench/ping", "bench/pong"
 
 
 def step_message_size() -> int:
-    """The bytes of one K = 1 state message."""
-    one = np.zeros(1, INT).tobytes()
-    flag = np.zeros(1, FLAG).tobytes()
-    columns = {"trial": one, "episode": one, "step": one, "evaluation": flag, "done": flag}
-    reward = np.zeros(1, FLOAT).tobytes()
-    return len(encode("state", "goldmine", tick=123456, **columns, reward=reward, objects=bytes(9)))
+    objects = {"miner": [[i, 2, 3] for i in range(3)], "gold": [[i, 4, 4] for i in range(6)]}
+    return len(encode("state", "goldmine", tick=123456, trials=[[0, 1234, 56, False, 81.0, 0, objects]]))
 
 
 def pong(endpoint: str) -> None:

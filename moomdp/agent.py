@@ -2,28 +2,32 @@
 
 from __future__ import annotations
 
-from collections.abc import Hashable
+from collections.abc import Hashable, Mapping, Sequence
 
-import numpy as np
-
-from moomdp.algorithms import Role, make_learner
+from moomdp.algorithms import make_learner
 from moomdp.codec import StateCodec
 from moomdp.config import RunConfig
+from moomdp.formalism import abstract_state
 from moomdp.goldmine import Goldmine
 from moomdp.protocol import NO_ACTION, RUNNING, TERMINAL
 from moomdp.seeding import generator
+
+KEY_CLASSES = ("miner", "gold")
 
 
 class LearningAgent:
     """Agent node ``agent_id``'s learner in one trial, following Algorithm 1 step by step.
 
-    Each :meth:`observe` gets κ(s_k) with r_{k-1}: it learns from
+    Each :meth:`observe` gets s_k with r_{k-1}: it learns from
     (s̃_{k-1}, a_{k-1}, r_{k-1}, s̃_k) in learning episodes, then picks a_k. A MAQL
     learner learns from the joint action u_{k-1} instead of its own a_{k-1}.
     """
 
-    def __init__(self, config: RunConfig, agent_id: str, trial: int) -> None:
+    def __init__(self, config: RunConfig, agent_id: str, trial: int, codec: StateCodec) -> None:
         self.role = config.roles[config.agent_ids.index(agent_id)]
+        self.index = self.role.view
+        self.abstracted = self.role.abstracted
+        self.pack = codec.pack
         rng = generator(config.seed, trial, agent_id)
         spec = config.spec
         self.learner = make_learner(config.algorithm, self.role, spec, rng, config.gamma, config.epsilon)
@@ -52,10 +56,9 @@ class LearningAgent:
         spec = config.spec
         return StateCodec(Goldmine(spec).dynamic_classes, {"miner": spec.miners, "gold": spec.gold})
 
-    @staticmethod
-    def keys(codec: StateCodec, role: Role, codes: np.ndarray) -> list[int]:
-        """κ(s, z) of ``role`` for each state of ``codes`` (one per trial), as ints."""
-        return codec.keys(codes, "miner", role.view, role.abstracted)
+    def key(self, state: Mapping[str, Sequence[int]]) -> int:
+        """κ(s, z) of a state in object codes, packed into one int."""
+        return self.pack(abstract_state(state, "miner", self.index, KEY_CLASSES, self.abstracted))
 
     def observe(
         self,
@@ -64,12 +67,12 @@ class LearningAgent:
         evaluation: bool,
         reward: float,
         done: int,
-        key: int,
+        state: Mapping[str, Sequence[int]],
         joint: tuple[int, ...] | None = None,
     ) -> int:
         """Learn from the last transition and return this step's action (or
-        ``NO_ACTION`` once the episode is over). ``key`` is κ(s_k) from :meth:`keys`;
-        ``joint`` is u_{k-1}, for MAQL."""
+        ``NO_ACTION`` once the episode is over). ``joint`` is u_{k-1}, for MAQL."""
+        key = self.key(state)
         if step == 0:
             self.prev = None
         self.episode, self.step = episode, step

@@ -14,8 +14,6 @@ from __future__ import annotations
 import random
 from dataclasses import dataclass
 
-import numpy as np
-
 from moomdp.dooq import DOOQ
 from moomdp.goldmine import GoldmineSpec
 from moomdp.qlearning import JointActionQLearning, QLearning
@@ -40,10 +38,10 @@ class Role:
     observes_joint: bool
     """Whether it receives the joint action (MAQL only)."""
 
-    def moves(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(miner, individual action) that each of ``action`` stands for."""
+    def moves(self, action: int) -> tuple[int, int]:
+        """(miner, individual action) that ``action`` stands for."""
         q = self.n_actions // len(self.miners)
-        return np.asarray(self.miners)[action // q], action % q
+        return self.miners[action // q], action % q
 
 
 def roles(algorithm: str, spec: GoldmineSpec) -> tuple[Role, ...]:

@@ -1,35 +1,30 @@
-"""One trial's environment: its generator, base state and the episode in progress.
-
-The concrete states of every trial live side by side in one batch (a row per trial),
-so the env server steps all trials in flight with one call of the rule engine.
-"""
+"""One trial's environment: its base state, its generator and the episode in progress."""
 
 from __future__ import annotations
 
-from moomdp.formalism import BatchState
+from collections.abc import Sequence
+
 from moomdp.goldmine import Goldmine
 from moomdp.protocol import RUNNING, TERMINAL, TRUNCATED
 from moomdp.seeding import generator
 
 
 class TrialEnvironment:
-    """Runs the episodes of trial ``trial`` in the order the orchestrator asks for them;
-    its concrete state is row ``slot`` of ``batch``.
+    """Runs the episodes of trial ``trial`` in the order the orchestrator asks for them.
 
     The generator ``(seed, trial, "env")`` draws the base state first, then one
     permutation per episode, so the states depend only on the episode sequence.
     """
 
-    def __init__(self, domain: Goldmine, seed: int, trial: int, batch: BatchState, slot: int) -> None:
+    def __init__(self, domain: Goldmine, seed: int, trial: int) -> None:
         self.domain = domain
         self.trial = trial
-        self.batch = batch
-        self.slot = slot
         self.rng = generator(seed, trial, "env")
         self.base = domain.base_state(self.rng)
         self.episode = -1
         self.evaluation = False
         self.cap = 0
+        self.state = {name: [list(o) for o in objs] for name, objs in self.base.items()}
         self.step = 0
         self.reward = 0.0
         self.ret = 0.0
@@ -50,19 +45,19 @@ class TrialEnvironment:
         if episode != self.episode + 1 or self.done == RUNNING:
             raise ValueError(f"trial {self.trial}: episode {episode} does not follow {self.episode}")
         self.episode, self.evaluation, self.cap = episode, evaluation, cap
-        for name, objs in self.domain.episode_start(self.base, self.rng).items():
-            self.batch[name][self.slot] = objs
+        self.state = self.domain.episode_start(self.base, self.rng)
         self.step = 0
         self.reward = self.ret = self.discounted = 0.0
         self.done = RUNNING
 
-    def record(self, reward: float, terminal: bool) -> None:
-        """Account for one step of this trial's row, which gave ``reward``."""
+    def act(self, joint_action: Sequence[int]) -> None:
+        """Apply one joint action (in agent order)."""
+        reward, _ = self.domain.step(self.state, joint_action)
         self.discounted += self.domain.spec.gamma**self.step * reward
         self.ret += reward
         self.reward = reward
         self.step += 1
-        if terminal:
+        if self.domain.terminal(self.state):
             self.done = TERMINAL
         elif self.cap and self.step >= self.cap:
             self.done = TRUNCATED

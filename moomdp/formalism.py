@@ -2,32 +2,25 @@
 
 A domain is written as object classes with finite attributes, terms (boolean
 functions of the state and the acting agent) and rules <action, condition, effect,
-probability>. :meth:`MOOMDP.step_batch` applies a joint action the way the paper
-does: the individual actions one after another in agent order, each firing the first
-of its rules whose condition holds. :func:`abstract_state` is κ(s, z).
+probability>. :meth:`MOOMDP.step` applies a joint action the way the paper does:
+the individual actions one after another in agent order, each firing the first of
+its rules whose condition holds. :func:`abstract_state` is κ(s, z).
 
-The engine works on a batch of states at once (one per trial in flight), so a step
-costs a few array operations per rule whatever the number of trials: a
-:data:`BatchState` maps each class to an int array ``(states, objects, attributes)``
-(the object id is its position). :meth:`MOOMDP.step` is the same engine on one state
-written as plain lists, for tests and examples.
+The concrete state is plain data so it can travel over the bus unchanged: a mapping
+from class name to that class's objects in id order, each object a list of its
+attribute values in the class's attribute order (the object id is its position).
 """
 
 from __future__ import annotations
 
+import random
 from collections import Counter
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
-from functools import cached_property, lru_cache
 from itertools import product
 
-import numpy as np
-
 State = dict[str, list[list[int]]]
-"""One concrete state: class name -> objects in id order -> attribute values."""
-
-BatchState = dict[str, np.ndarray]
-"""Many concrete states: class name -> int array (states, objects, attributes)."""
+"""Concrete state: class name -> objects in id order -> attribute values."""
 
 
 @dataclass(frozen=True)
@@ -46,33 +39,17 @@ class ObjectClass:
     attributes: tuple[Attribute, ...]
     static: bool = False
 
-    @cached_property
-    def values(self) -> list[tuple[int, ...]]:
-        """Every possible object state of this class, sorted; its position is its code."""
-        return sorted(product(*(a.domain for a in self.attributes)))
-
-    @cached_property
-    def _code_table(self) -> tuple[np.ndarray, np.ndarray]:
-        offsets = np.array([min(a.domain) for a in self.attributes])
-        table = np.full([max(a.domain) - min(a.domain) + 1 for a in self.attributes], -1, dtype=np.int64)
-        for code, v in enumerate(self.values):
-            table[tuple(np.array(v) - offsets)] = code
-        return table, offsets
-
-    def code(self, objects: np.ndarray) -> np.ndarray:
-        """The codes of an array of object states (attributes on the last axis)."""
-        table, offsets = self._code_table
-        shifted = objects - offsets
-        return table[tuple(shifted[..., a] for a in range(len(self.attributes)))]
+    def object_states(self) -> frozenset[tuple[int, ...]]:
+        """Every possible object state of this class (for validating received ones)."""
+        return frozenset(product(*(a.domain for a in self.attributes)))
 
 
-Term = Callable[[BatchState, int, np.ndarray], np.ndarray]
-"""A boolean function of the state and the acting agent's index (touch_N, on...),
-evaluated for the states ``rows`` of a batch: one bool per row."""
+Term = Callable[[State, int], bool]
+"""A boolean function of the state and the acting agent's index (touch_N, on...)."""
 
-Effect = Callable[[BatchState, int, np.ndarray], str | None]
-"""Changes attribute values in place for the acting agent in the states ``rows``;
-returns an event label (e.g. ``"wall"``) that the reward function counts, or None."""
+Effect = Callable[[State, int], str | None]
+"""Changes attribute values in place for the acting agent; returns an event label
+(e.g. ``"wall"``) that the reward function counts, or None."""
 
 
 @dataclass(frozen=True)
@@ -87,21 +64,17 @@ class Rule:
     condition: tuple[tuple[Term, bool], ...]
     effect: Effect
     prob: float = 1.0
-    local: bool = False
-    """Its condition and effect read and write only the acting agent's own object
-    (a move): the engine then tabulates it once over every object state."""
 
-    def holds(self, state: BatchState, agent: int, rows: np.ndarray) -> np.ndarray:
-        ok = np.ones(len(rows), dtype=bool)
-        for term, want in self.condition:
-            ok &= term(state, agent, rows) == want
-        return ok
+    def holds(self, state: State, agent: int) -> bool:
+        for term, want in self.condition:  # a loop, not all(): this runs for every move
+            if term(state, agent) != want:
+                return False
+        return True
 
 
-Reward = Callable[[BatchState, np.ndarray, dict[str, np.ndarray]], np.ndarray]
-"""R(s', rows, events): the reward every agent receives (cooperative domain), one per
-row. The rules' events (counts per row) carry what the reward needs of s (Goldmine
-counts gold taken and wall hits)."""
+Reward = Callable[[Sequence[int], State, Counter], float]
+"""R(u, s', events): the reward every agent receives (cooperative domain). The rules'
+events carry what the reward needs of s (Goldmine counts gold taken and wall hits)."""
 
 
 @dataclass
@@ -124,144 +97,59 @@ class MOOMDP:
     actions: tuple[str, ...]
     rules: tuple[Rule, ...]
     reward: Reward
-    terminal: Callable[[BatchState, np.ndarray], np.ndarray]
+    terminal: Callable[[State], bool]
     _by_action: dict[int, tuple[Rule, ...]] = field(init=False, repr=False)
-    _agent_objects: ObjectClass = field(init=False, repr=False)
-    _tables: tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._by_action = {a: tuple(r for r in self.rules if r.action == a) for a in range(len(self.actions))}
-        self._agent_objects = next(c for c in self.classes if c.name == self.agent_class)
-        self._tables = self._tabulate()
 
     @property
     def dynamic_classes(self) -> tuple[ObjectClass, ...]:
         return tuple(c for c in self.classes if not c.static)
 
+    def step(
+        self, state: State, joint_action: Sequence[int | None], rng: random.Random | None = None
+    ) -> tuple[float, Counter]:
+        """Apply ``joint_action`` to ``state`` in place; return (reward, events).
 
-    def _tabulate(self) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """For the actions whose rules are all local and certain: the next own object
-        state and the events, per (action, own object code), found by running those
-        rules once on a batch holding every object state."""
-        values = np.array(self._agent_objects.values)
-        n_actions, rows = len(self.actions), np.arange(len(values))
-        certain = [all(r.local and r.prob == 1 for r in rules) for rules in self._by_action.values()]
-        tabulated = np.array(certain)
-        following = np.repeat(values[None], n_actions, axis=0)
-        events: dict[str, np.ndarray] = {}
-        for action in np.flatnonzero(tabulated).tolist():
-            batch = {self.agent_class: values[:, None, :].copy()}
-            counts: dict[str, np.ndarray] = {}
-            self._apply(batch, 0, rows, self._by_action[action], rows, counts, None)
-            following[action] = batch[self.agent_class][:, 0]
-            for event, n in counts.items():
-                events.setdefault(event, np.zeros((n_actions, len(values)), dtype=np.int64))[action] = n
-        return tabulated, following, events
-
-    def _apply(
-        self,
-        state: BatchState,
-        agent: int,
-        rows: np.ndarray,
-        rules: tuple[Rule, ...],
-        pending: np.ndarray,
-        events: dict[str, np.ndarray],
-        rng: np.random.Generator | None,
-    ) -> None:
-        """Fire, for each position of ``pending`` in ``rows``, the first rule that holds."""
-        for rule in rules:
-            if not pending.size:
-                break
-            holds = rule.holds(state, agent, rows[pending])
-            fire = pending[holds]
-            if rule.prob < 1.0:
-                fire = fire[rng.random(fire.size) < rule.prob] if rng else fire[:0]
-            if fire.size:
-                event = rule.effect(state, agent, rows[fire])
-                if event is not None:
-                    events.setdefault(event, np.zeros(len(rows), dtype=np.int64))[fire] += 1
-            pending = pending[~holds]
-
-    def step_batch(
-        self,
-        state: BatchState,
-        rows: np.ndarray,
-        actions: np.ndarray,
-        rng: np.random.Generator | None = None,
-    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Apply one joint action to each state ``rows`` of ``state``, in place.
-
-        Args:
-            state: the batch; only the states ``rows`` change.
-            rows: indices of the states to step.
-            actions: ``(len(rows), agents)``; -1 means the agent does not act.
-            rng: draws for rules with a probability below 1 (without it they never fire).
-
-        Returns:
-            The reward per row and the events, each a count per row.
+        An agent whose action is None does not act. Rules with probability below 1
+        draw from ``rng``.
         """
-        tabulated, following, table_events = self._tables
-        ruled = np.flatnonzero(~tabulated).tolist()
-        agents, objects = state[self.agent_class], self._agent_objects
-        events: dict[str, np.ndarray] = {}
-        for agent in range(actions.shape[1]):
-            chosen = actions[:, agent]
-            local = (chosen >= 0) & tabulated[chosen]
-            if local.any():
-                at, action = rows[local], chosen[local]
-                own = objects.code(agents[at, agent])
-                agents[at, agent] = following[action, own]
-                for event, table in table_events.items():
-                    events.setdefault(event, np.zeros(len(rows), dtype=np.int64))[local] += table[action, own]
-            for action in ruled:
-                pending = np.flatnonzero(chosen == action)  # positions in rows
-                self._apply(state, agent, rows, self._by_action[action], pending, events, rng)
-        return self.reward(state, rows, events), events
-
-    def step(self, state: State, joint_action: Sequence[int | None]) -> tuple[float, Counter]:
-        """:meth:`step_batch` on one state of plain lists, changed in place; an agent
-        whose action is None does not act. Returns (reward, events)."""
-        batch = {name: np.array([objs]) for name, objs in state.items()}
-        actions = np.array([[-1 if a is None else a for a in joint_action]])
-        reward, events = self.step_batch(batch, np.arange(1), actions)
-        for name in state:
-            state[name][:] = batch[name][0].tolist()
-        return float(reward[0]), Counter({e: int(n[0]) for e, n in events.items() if n[0]})
-
-
-Layout = tuple[tuple[str, int, int], ...]
-"""Where each class's objects sit in a row of codes: (class, first column, end)."""
+        events: Counter = Counter()
+        for agent, action in enumerate(joint_action):
+            if action is None:
+                continue
+            for rule in self._by_action[action]:
+                if rule.holds(state, agent):
+                    if rule.prob < 1.0 and (rng is None or rng.random() >= rule.prob):
+                        break
+                    event = rule.effect(state, agent)
+                    if event is not None:
+                        events[event] += 1
+                    break
+        return self.reward(joint_action, state, events), events
 
 
 def abstract_state(
-    codes: np.ndarray, layout: Layout, agent_class: str, agent: int, abstracted: frozenset[str]
-) -> np.ndarray:
-    """κ(s, z) for a batch: agent ``agent``'s abstract states as rows of codes.
+    state: Mapping[str, Sequence[Hashable]],
+    agent_class: str,
+    agent: int,
+    key_classes: Sequence[str],
+    abstracted: frozenset[str],
+) -> tuple:
+    """κ(s, z): agent ``agent``'s abstract state as a flat hashable key.
 
-    ``codes`` holds one state per row, every object as an integer code that sorts
-    like the attribute tuple it stands for, placed by ``layout``. The agent keeps its
-    identity and own object state (column 0); objects of the abstracted classes
+    ``state`` maps each class to its object states in id order; an object state is
+    any hashable, ordered value (an attribute tuple, or an integer code of one). The
+    agent keeps its identity and own object state; objects of the abstracted classes
     become a multiset (sorted); objects of other classes keep their ids (their order).
     With ``abstracted`` empty this is the full concrete state, seen from the agent.
-    Every class has a fixed object count, so the flat row is unambiguous.
+    Every class has a fixed object count, so the flat key is unambiguous.
     """
-    columns, multisets = _kappa_columns(layout, agent_class, agent, abstracted)
-    rows = codes[:, columns]
-    for part in multisets:
-        rows[:, part].sort(axis=1)
-    return rows
-
-
-@lru_cache(maxsize=256)
-def _kappa_columns(
-    layout: Layout, agent_class: str, agent: int, abstracted: frozenset[str]
-) -> tuple[np.ndarray, tuple[slice, ...]]:
-    """The columns of κ's row in ``codes`` order, and the slices of it that are multisets."""
-    own = next(start for name, start, _ in layout if name == agent_class) + agent
-    columns, multisets = [own], []
-    for name, start, end in layout:
-        objects = [c for c in range(start, end) if c != own]
-        if name in abstracted:
-            multisets.append(slice(len(columns), len(columns) + len(objects)))
-        columns += objects
-    return np.array(columns), tuple(multisets)
+    key = [state[agent_class][agent]]
+    for name in key_classes:
+        objs = state[name]
+        if name == agent_class:
+            objs = [*objs[:agent], *objs[agent + 1 :]]
+        key += sorted(objs) if name in abstracted else objs
+    return tuple(key)

@@ -38,12 +38,12 @@ Presets
 from __future__ import annotations
 
 import random
+from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import combinations
 
-import numpy as np
-
-from moomdp.formalism import MOOMDP, Attribute, BatchState, ObjectClass, Rule, State
+from moomdp.formalism import MOOMDP, Attribute, ObjectClass, Rule, State
 
 NORTH, SOUTH, EAST, WEST, GET_GOLD, NOOP = range(6)
 ACTION_NAMES = ("north", "south", "east", "west", "get_gold", "noop")
@@ -101,51 +101,47 @@ class Goldmine(MOOMDP):
         )
         walls = self._walls(spec)
         # touch_d(m) is "some wall object lies on the edge in direction d of m's cell";
-        # a (width, height) table per side answers it without scanning all walls.
-        blocked = {side: np.zeros((spec.width, spec.height), dtype=bool) for side in SIDES}
+        # the set of blocked (x, y, side) edges answers it without scanning all walls.
+        blocked = set()
         for x, y, side in walls:
-            blocked[side][x, y] = True
+            blocked.add((x, y, side))
             dx, dy = _STEP[side]
-            if 0 <= x + dx < spec.width and 0 <= y + dy < spec.height:
-                blocked[_OPPOSITE[side]][x + dx, y + dy] = True
+            blocked.add((x + dx, y + dy, _OPPOSITE[side]))
 
         def touch(side: str):
-            table = blocked[side]
-
-            def term(s: BatchState, m: int, rows: np.ndarray) -> np.ndarray:
-                pos = s["miner"][rows, m]
-                return table[pos[:, 0], pos[:, 1]]
+            def term(s: State, m: int) -> bool:
+                x, y = s["miner"][m]
+                return (x, y, side) in blocked
 
             term.__name__ = f"touch_{side}"
             return term
 
         def move(side: str):
-            step = np.array(_STEP[side])
+            dx, dy = _STEP[side]
 
-            def effect(s: BatchState, m: int, rows: np.ndarray) -> None:
-                s["miner"][rows, m] += step
+            def effect(s: State, m: int) -> None:
+                pos = s["miner"][m]
+                pos[0] += dx
+                pos[1] += dy
 
             return effect
 
-        def hit(s: BatchState, m: int, rows: np.ndarray) -> str:
+        def hit(s: State, m: int) -> str:
             return "wall"
 
-        def gold_here(s: BatchState, m: int, rows: np.ndarray) -> np.ndarray:
-            """(rows, gold): which pieces lie on m's cell (a collected one lies nowhere)."""
-            return (s["gold"][rows] == s["miner"][rows, m, None, :]).all(axis=2)
+        def on_gold(s: State, m: int) -> bool:
+            return s["miner"][m] in s["gold"]
 
-        def on_gold(s: BatchState, m: int, rows: np.ndarray) -> np.ndarray:
-            return gold_here(s, m, rows).any(axis=1)
-
-        def collect(s: BatchState, m: int, rows: np.ndarray) -> str:
-            s["gold"][rows, gold_here(s, m, rows).argmax(axis=1)] = -1  # the lowest id
+        def collect(s: State, m: int) -> str:
+            piece = s["gold"][s["gold"].index(s["miner"][m])]
+            piece[0] = piece[1] = -1
             return "gold"
 
         rules = []
         for action, side in zip((NORTH, SOUTH, EAST, WEST), SIDES):
             term = touch(side)
-            rules.append(Rule(f"move_{side}", action, ((term, False),), move(side), local=True))
-            rules.append(Rule(f"hit_{side}", action, ((term, True),), hit, local=True))
+            rules.append(Rule(f"move_{side}", action, ((term, False),), move(side)))
+            rules.append(Rule(f"hit_{side}", action, ((term, True),), hit))
         rules.append(Rule("get_gold", GET_GOLD, ((on_gold, True),), collect))
 
         super().__init__(
@@ -169,30 +165,17 @@ class Goldmine(MOOMDP):
                 raise ValueError(f"wall {(x, y, side)} is not on the {spec.width}x{spec.height} grid")
         return border + list(spec.inner_walls)
 
-    def _reward(self, next_state: BatchState, rows: np.ndarray, events: dict[str, np.ndarray]) -> np.ndarray:
-        reward = np.zeros(len(rows))
-        taken = events.get("gold")
-        if taken is None:
-            return reward
-        walls = events.get("wall", np.zeros(len(rows), dtype=np.int64))
-        # Python floats for the few rows with gold: the same pow() as a scalar step
-        for i in np.flatnonzero(taken).tolist():
-            cells = [tuple(m) for m in next_state["miner"][rows[i]].tolist()]
-            n_pairs = sum(a == b for a, b in combinations(cells, 2))
-            reward[i] = 100.0 * int(taken[i]) * self.spec.gamma ** (2 * n_pairs + 1.5 * int(walls[i]))
-        return reward
+    def _reward(self, joint_action: Sequence[int], next_state: State, events: Counter) -> float:
+        n_gold = events["gold"]
+        if n_gold == 0:
+            return 0.0
+        cells = [tuple(m) for m in next_state["miner"]]
+        n_pairs = sum(a == b for a, b in combinations(cells, 2))
+        return 100.0 * n_gold * self.spec.gamma ** (2 * n_pairs + 1.5 * events["wall"])
 
     @staticmethod
-    def is_terminal(state: BatchState, rows: np.ndarray) -> np.ndarray:
-        return (state["gold"][rows, :, 0] < 0).all(axis=1)
-
-    def batch(self, n: int) -> BatchState:
-        """Room for ``n`` concrete states (one per trial), all zeros."""
-        spec = self.spec
-        return {
-            "miner": np.zeros((n, spec.miners, 2), dtype=np.int64),
-            "gold": np.zeros((n, spec.gold, 2), dtype=np.int64),
-        }
+    def is_terminal(state: State) -> bool:
+        return all(g[0] < 0 for g in state["gold"])
 
     def base_state(self, rng: random.Random) -> State:
         """A trial's base state: every miner, then every gold piece, uniform over cells."""

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import msgpack
-import numpy as np
 
 SCHEMA_VERSION = 1
 MAX_PAYLOAD = 4 * 1024 * 1024
@@ -22,13 +21,6 @@ MAX_PAYLOAD = 4 * 1024 * 1024
 # done flags of a state entry
 RUNNING, TERMINAL, TRUNCATED = 0, 1, 2
 NO_ACTION = -1
-
-# the columns of step messages: little-endian arrays, one item per trial
-INT = np.dtype("<i4")  # trial, episode, step numbers
-FLAG = np.dtype("u1")  # evaluation flag, done flag
-FLOAT = np.dtype("<f8")  # rewards
-ACTION = np.dtype("<i2")  # actions (NO_ACTION once the episode is over)
-COUNT = np.dtype("<i8")  # Q-table entries
 
 
 class ProtocolError(ValueError):
@@ -141,15 +133,6 @@ def int_row(row: Any, length: int, what: str) -> tuple[int, ...]:
     if not isinstance(row, tuple) or len(row) != length or not all(type(v) is int for v in row):
         raise ProtocolError(f"bad {what}")
     return row
-
-
-def column(msg: dict[str, Any], name: str, dtype: np.dtype, n: int | None = None) -> np.ndarray:
-    """``msg[name]``: bytes holding an array of ``dtype`` (of ``n`` items if given)."""
-    raw = msg.get(name)
-    size = len(raw) if isinstance(raw, bytes) else -1
-    if size < 0 or size % dtype.itemsize or (n is not None and size != n * dtype.itemsize):
-        raise ProtocolError(f"bad field {name}")
-    return np.frombuffer(raw, dtype)
 
 
 class Rejections:

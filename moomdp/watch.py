@@ -12,11 +12,10 @@ import sys
 import time
 from collections.abc import Callable
 
-from moomdp.agent import LearningAgent
 from moomdp.bus import Bus
 from moomdp.config import ConfigError, RunConfig
 from moomdp.goldmine import Goldmine
-from moomdp.protocol import FLAG, FLOAT, INT, Keys, ProtocolError, column, decode
+from moomdp.protocol import Keys, ProtocolError, decode
 
 FRAME = 0.1
 
@@ -32,24 +31,15 @@ def watch(open_bus: Callable[[], Bus], run_id: str, trial: int, out=sys.stdout) 
         except (ProtocolError, ConfigError):
             return
         view["config"], view["domain"] = config, Goldmine(config.spec)
-        view["codec"] = LearningAgent.codec(config)
 
     def on_state(key: str, payload: bytes) -> None:
-        codec = view.get("codec")
         try:
             msg = decode(payload, "state", run_id)
-            trials = column(msg, "trial", INT).tolist()
-            if codec is None or trial not in trials:
-                return
-            n, i = len(trials), trials.index(trial)
-            episode, step = (column(msg, name, INT, n)[i].item() for name in ("episode", "step"))
-            evaluation, done = (column(msg, name, FLAG, n)[i].item() for name in ("evaluation", "done"))
-            reward = column(msg, "reward", FLOAT, n)[i].item()
-            objects = codec.decode(codec.parse(msg.get("objects"), n)[i])
         except ProtocolError:
             return
-        view["entry"] = (trial, episode, step, evaluation, reward, done, objects)
-        view["tick"] = msg.get("tick")
+        for entry in msg.get("trials", ()):
+            if isinstance(entry, tuple) and entry[:1] == (trial,):
+                view["entry"], view["tick"] = entry, msg.get("tick")
 
     def on_result(key: str, payload: bytes) -> None:
         try:
@@ -92,7 +82,8 @@ def frame(view: dict, run_id: str, trial: int) -> list[str]:
     entry, domain = view["entry"], view["domain"]
     if domain is None or entry is None:
         return lines + ["waiting for the run..."]
-    _, episode, step, evaluation, reward, done, state = entry
+    _, episode, step, evaluation, reward, done, objects = entry
+    state = {name: [o[1:] for o in objs] for name, objs in objects.items()}
     kind = "greedy evaluation" if evaluation else "learning"
     status = ("", " (all gold collected)", " (step cap)")[done] if done in (0, 1, 2) else ""
     lines += [

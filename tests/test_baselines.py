@@ -3,7 +3,6 @@ and who receives the joint action."""
 
 import random
 
-import numpy as np
 import pytest
 import zenoh
 from test_loopback import RecordingBus
@@ -14,7 +13,7 @@ from moomdp.agent import LearningAgent
 from moomdp.component import serve
 from moomdp.config import RunConfig
 from moomdp.goldmine import EAST, Goldmine
-from moomdp.protocol import INT, TERMINAL, decode
+from moomdp.protocol import TERMINAL, decode
 from moomdp.qlearning import JointActionQLearning, QLearning
 from orchestrator.orchestrator import Orchestrator
 
@@ -44,13 +43,12 @@ def test_maql_acts_on_its_part_of_the_greedy_joint_action():
 def test_maql_agent_learns_from_the_joint_action():
     config = RunConfig(algorithm="maql")
     codec = LearningAgent.codec(config)
-    agent = LearningAgent(config, "miner-1", 0)
-    s0 = codec.encode_one({"miner": [(0, 0), (1, 1), (2, 2)], "gold": [(4, 4)] * 6})
-    s1 = codec.encode_one({"miner": [(0, 1), (1, 1), (2, 2)], "gold": [(-1, -1)] * 6})
-    k0, k1 = LearningAgent.keys(codec, agent.role, np.stack([s0, s1]))
-    agent.observe(0, 0, False, 0.0, 0, k0)
-    agent.observe(0, 1, False, 100.0, TERMINAL, k1, joint=(0, 4, 1))
-    assert agent.learner.value(k0, 0 * 25 + 4 * 5 + 1) == 20.0
+    agent = LearningAgent(config, "miner-1", 0, codec)
+    s0 = codec.encode({"miner": [(0, 0), (1, 1), (2, 2)], "gold": [(4, 4)] * 6})
+    s1 = codec.encode({"miner": [(0, 1), (1, 1), (2, 2)], "gold": [(-1, -1)] * 6})
+    agent.observe(0, 0, False, 0.0, 0, s0)
+    agent.observe(0, 1, False, 100.0, TERMINAL, s1, joint=(0, 4, 1))
+    assert agent.learner.value(agent.key(s0), 0 * 25 + 4 * 5 + 1) == 20.0
     assert agent.learner.entries == 1
 
 
@@ -59,8 +57,6 @@ def test_saql_moves_one_miner_per_step():
     (role,) = config.roles
     assert role.id == "saql" and role.n_actions == 15
     assert role.moves(7) == (1, 2) and role.moves(14) == (2, 4)
-    miners, moves = role.moves(np.array([0, 7, 14]))
-    assert miners.tolist() == [0, 1, 2] and moves.tolist() == [0, 2, 4]
     domain = Goldmine(config.spec)
     s = {"miner": [[1, 1], [2, 2], [3, 3]], "gold": [[4, 4]]}
     domain.step(s, [None, EAST, None])
@@ -86,10 +82,10 @@ def test_only_maql_nodes_receive_the_joint_action(algorithm):
             for owner, key, p in bus.deliveries
             if owner is nodes[0] and key == "moomdp/t/state"
         ]
-        entries = [  # (step, miner codes) of trial 0
-            (np.frombuffer(m["step"], INT)[0], m["objects"][:3]) for m in states if m["trial"]
-        ]
+        entries = [m["trials"][0] for m in states if m["trials"]]
         moved = [
-            sum(a != b for a, b in zip(x[1], y[1])) for x, y in zip(entries, entries[1:]) if y[0] == x[0] + 1
+            sum(a != b for a, b in zip(x[6]["miner"], y[6]["miner"]))
+            for x, y in zip(entries, entries[1:])
+            if y[2] == x[2] + 1
         ]
         assert max(moved) == 1 and len(moved) > 100

@@ -1,6 +1,5 @@
 """Table I and Eq. 10 on hand-built states, and the initial-state generator."""
 
-import numpy as np
 import pytest
 
 from moomdp.goldmine import EAST, GET_GOLD, NOOP, NORTH, SOUTH, WEST, Goldmine, GoldmineSpec
@@ -11,10 +10,6 @@ G = 0.9
 
 def state(miners, gold):
     return {"miner": [list(m) for m in miners], "gold": [list(g) for g in gold]}
-
-
-def terminal(domain, s):
-    return bool(domain.terminal({name: np.array([objs]) for name, objs in s.items()}, np.arange(1))[0])
 
 
 @pytest.fixture
@@ -67,7 +62,7 @@ def test_gold_reward_is_100(paper):
     reward, _ = paper.step(s, [GET_GOLD, NORTH, NORTH])
     assert reward == 100.0
     assert s["gold"] == [[-1, -1], [4, 4]]
-    assert not terminal(paper, s)
+    assert not paper.is_terminal(s)
 
 
 def test_wall_hits_discount_the_reward(paper):
@@ -125,7 +120,7 @@ def test_terminal_when_all_gold_collected(paper):
     s = state([(4, 4), (0, 0), (4, 0)], [(4, 4)])
     reward, _ = paper.step(s, [GET_GOLD, NORTH, NORTH])
     assert reward == 100.0
-    assert terminal(paper, s)
+    assert paper.is_terminal(s)
 
 
 def test_base_state_depends_only_on_seed_and_trial(paper):

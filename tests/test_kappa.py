@@ -1,6 +1,5 @@
 """κ(s, z): what DOO-Q and DQL agents see of a concrete state."""
 
-import numpy as np
 import pytest
 
 from moomdp.agent import LearningAgent
@@ -9,12 +8,11 @@ from moomdp.formalism import abstract_state
 from moomdp.protocol import ProtocolError
 
 
-def key(algorithm, miner, s, config=None):
-    config = config or RunConfig(algorithm=algorithm)
+def key(algorithm, miner, s):
+    config = RunConfig(algorithm=algorithm)
     codec = LearningAgent.codec(config)
-    role = config.roles[config.agent_ids.index(f"miner-{miner}")]
-    (k,) = LearningAgent.keys(codec, role, codec.encode_one(s)[None])
-    return k
+    agent = LearningAgent(config, f"miner-{miner}", 0, codec)
+    return agent.key(codec.encode(s))
 
 
 S = {"miner": [(0, 0), (1, 2), (3, 3)], "gold": [(1, 1), (4, 4), (-1, -1), (2, 0), (2, 0), (0, 3)]}
@@ -46,18 +44,10 @@ def test_dql_key_is_the_full_concrete_state():
 
 
 def test_kappa_of_the_formalism():
-    codec = LearningAgent.codec(RunConfig())
-    codes = codec.encode_one(S)[None]
-    miner, gold = codec.classes["miner"].values, codec.classes["gold"].values
-
-    def kappa(abstracted):
-        (row,) = abstract_state(codes, codec.layout, "miner", 1, abstracted).tolist()
-        return [miner[c] for c in row[:3]] + [gold[c] for c in row[3:]]
-
-    abstracted = kappa(frozenset({"miner", "gold"}))
-    assert abstracted == [(1, 2), (0, 0), (3, 3), (-1, -1), (0, 3), (1, 1), (2, 0), (2, 0), (4, 4)]
-    assert kappa(frozenset()) == [(1, 2), (0, 0), (3, 3), *S["gold"]]
-    assert kappa(frozenset({"gold"}))[:3] == [(1, 2), (0, 0), (3, 3)]  # SAQL: miners keep their ids
+    abstracted = abstract_state(S, "miner", 1, ("miner", "gold"), frozenset({"miner", "gold"}))
+    assert abstracted == ((1, 2), (0, 0), (3, 3), (-1, -1), (0, 3), (1, 1), (2, 0), (2, 0), (4, 4))
+    full = abstract_state(S, "miner", 1, ("miner", "gold"), frozenset())
+    assert full == ((1, 2), (0, 0), (3, 3), *S["gold"])
 
 
 def test_distinct_abstract_states_get_distinct_keys():
@@ -72,30 +62,27 @@ def test_distinct_abstract_states_get_distinct_keys():
 
 def test_codec_rejects_malformed_objects():
     codec = LearningAgent.codec(RunConfig())
-    good = codec.encode_one(S)
-    assert codec.decode(codec.parse(good.tobytes(), 1)[0]) == {k: list(v) for k, v in S.items()}
-    assert codec.parse(np.stack([good, good]).tobytes(), 2).shape == (2, 9)
-    off_grid = good.copy()
-    off_grid[0] = 25  # miners have 25 states, gold 36 (collected, or a cell)
-    gold_off = good.copy()
-    gold_off[8] = 36
+    good = {"miner": ((0, 0, 0), (1, 1, 2), (2, 3, 3)), "gold": tuple((i, 1, 1) for i in range(6))}
+    assert codec.decode(good) == codec.encode({"miner": S["miner"], "gold": [(1, 1)] * 6})
     bad = [
-        (good[:8].tobytes(), 1),  # an object missing
-        (good.tobytes(), 2),  # fewer states than announced
-        (off_grid.tobytes(), 1),
-        (gold_off.tobytes(), 1),
-        (list(good), 1),  # not bytes
+        {**good, "miner": good["miner"][:2]},  # an object missing
+        {**good, "miner": ((0, 0, 0), (2, 1, 2), (1, 3, 3))},  # ids out of order
+        {**good, "miner": ((0, 5, 0), (1, 1, 2), (2, 3, 3))},  # off the grid
+        {**good, "miner": ((0, -1, -1), (1, 1, 2), (2, 3, 3))},  # miners are never "collected"
+        {**good, "gold": [[0, 1]]},  # wrong shape and type
+        {"miner": good["miner"]},  # a class missing
+        [1, 2],
     ]
-    for blob, n in bad:
+    for objects in bad:
         with pytest.raises(ProtocolError):
-            codec.parse(blob, n)
+            codec.decode(objects)
 
 
 def test_large_maps_pack_wide_codes():
     config = RunConfig(grid=20, miners=12, gold=96)
+    codec = LearningAgent.codec(config)
+    agent = LearningAgent(config, "miner-0", 0, codec)
     base = {"miner": [(19, 19)] * 12, "gold": [(-1, -1)] * 96}
     moved = {"miner": [(19, 18)] + [(19, 19)] * 11, "gold": base["gold"]}
-    assert key("dooq", 0, base, config) != key("dooq", 0, moved, config)
-    codec = LearningAgent.codec(config)
-    assert len(codec.classes["gold"].values) == 21 * 21 > 256 and codec.dtype.itemsize == 2
-    assert codec.decode(codec.parse(codec.encode_one(moved).tobytes(), 1)[0]) == moved
+    assert agent.key(codec.encode(base)) != agent.key(codec.encode(moved))
+    assert len(codec.codes["gold"]) == 21 * 21 > 256

@@ -7,7 +7,7 @@ from moomdp.watch import frame
 
 def test_frame_shows_the_grid_step_episode_and_rewards():
     config = RunConfig(run_id="w")
-    objects = {"miner": [(0, 4), (0, 4), (3, 0)], "gold": [(4, 4), (-1, -1), (2, 2)]}
+    objects = {"miner": ((0, 0, 4), (1, 0, 4), (2, 3, 0)), "gold": ((0, 4, 4), (1, -1, -1), (2, 2, 2))}
     view = {
         "domain": Goldmine(config.spec),
         "entry": (0, 12, 7, False, 100.0, 0, objects),
