@@ -18,6 +18,8 @@ import sys
 from collections.abc import Hashable
 from typing import Any
 
+from moomdp.seeding import below
+
 Key = Hashable
 
 
@@ -50,9 +52,9 @@ class DOOQ:
         """Epsilon-greedy when ``explore``, else the greedy action of Eq. 2."""
         rng = self.rng
         if explore and rng.random() < self.epsilon:
-            return rng.randrange(self.n_actions)
+            return below(rng, self.n_actions)
         action = self.policy.get(key)
-        return rng.randrange(self.n_actions) if action is None else action
+        return below(rng, self.n_actions) if action is None else action
 
     def update(self, key: Key, action: int, reward: float, next_key: Key | None) -> None:
         """Eq. 1 and Eq. 2 for one transition; ``next_key`` None means s' is terminal."""

@@ -14,6 +14,8 @@ import math
 import random
 from collections.abc import Hashable
 
+from moomdp.seeding import below
+
 UNSEEN = -0.0
 
 
@@ -43,15 +45,15 @@ class QLearning:
         """An action of maximal value, ties broken at random."""
         row = self.table.get(key)
         if row is None:
-            return self.rng.randrange(self.n_actions)
+            return below(self.rng, self.n_actions)
         best = max(row)
         if row.count(best) == 1:
             return row.index(best)
-        return self.rng.choice([a for a, v in enumerate(row) if v == best])
+        return (ties := [a for a, v in enumerate(row) if v == best])[below(self.rng, len(ties))]
 
     def act(self, key: Hashable, explore: bool) -> int:
         if explore and self.rng.random() < self.epsilon:
-            return self.rng.randrange(self.n_actions)
+            return below(self.rng, self.n_actions)
         return self.greedy(key)
 
     def update(self, key: Hashable, action: int, reward: float, next_key: Hashable | None) -> None:
@@ -100,5 +102,5 @@ class JointActionQLearning(QLearning):
 
     def act(self, key: Hashable, explore: bool) -> int:
         if explore and self.rng.random() < self.epsilon:
-            return self.rng.randrange(self.q)
+            return below(self.rng, self.q)
         return self.greedy(key) // self.q ** (self.m - 1 - self.own) % self.q

@@ -21,3 +21,14 @@ def generator(seed: int, trial: int, component: str) -> random.Random:
     entropy = [seed, trial, zlib.crc32(component.encode())]
     (state,) = np.random.SeedSequence(entropy).generate_state(1, dtype=np.uint64)
     return random.Random(int(state))
+
+
+def below(rng: random.Random, n: int) -> int:
+    """``rng.randrange(n)`` for ``n >= 1``, drawn exactly as it does (getrandbits with
+    rejection), without its argument checks: on the hot path those cost more than
+    the draw."""
+    k = n.bit_length()
+    r = rng.getrandbits(k)
+    while r >= n:
+        r = rng.getrandbits(k)
+    return r
