@@ -49,7 +49,8 @@ class QLearning:
         best = max(row)
         if row.count(best) == 1:
             return row.index(best)
-        return (ties := [a for a, v in enumerate(row) if v == best])[below(self.rng, len(ties))]
+        ties = [a for a, v in enumerate(row) if v == best]
+        return ties[below(self.rng, len(ties))]
 
     def act(self, key: Hashable, explore: bool) -> int:
         if explore and self.rng.random() < self.epsilon:

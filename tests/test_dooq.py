@@ -5,6 +5,7 @@ import random
 import pytest
 
 from moomdp.dooq import DOOQ
+from moomdp.seeding import below
 
 
 def test_eq1_eq2_hand_computed_sequence():
@@ -95,3 +96,11 @@ def test_dooq_coordinates_on_the_climbing_game_where_independent_learners_fail()
     naive = [greedy_joint_after_training(IndependentQ, s) for s in seeds]
     assert all(joint == (0, 0) for joint in dooq)  # the optimum, 41, every time
     assert sum(joint == (0, 0) for joint in naive) <= 5  # mostly miscoordinated
+
+
+def test_below_draws_what_randrange_draws():
+    # below() replaces randrange on the hot path; the same stream must give the same numbers
+    for n in (1, 2, 3, 5, 6, 15, 125, 216):
+        a, b = random.Random(n), random.Random(n)
+        assert [below(a, n) for _ in range(500)] == [b.randrange(n) for _ in range(500)]
+        assert a.getstate() == b.getstate()
