@@ -4,7 +4,10 @@ One tick: publish every in-flight trial's objects, last reward and done flag on
 ``state``; wait until each agent node has answered on its own ``action/<id>`` key;
 apply the joint actions. A trial whose episode ended is sent once more with its done
 flag so the agents learn from the last transition; their answer carries their
-Q-table sizes, and the episode's result goes to the orchestrator.
+Q-table sizes, and the episode's result goes to the orchestrator. While episodes run,
+a result message with no entries goes out every ``HEARTBEAT`` seconds, so an episode
+longer than the orchestrator's timeout (uncapped learning on a large map) is told
+apart from a server that has stopped stepping.
 """
 
 from __future__ import annotations
@@ -19,6 +22,9 @@ from moomdp.episode import TrialEnvironment
 from moomdp.goldmine import Goldmine
 from moomdp.protocol import NO_ACTION, RUNNING, ProtocolError, decode, encode, field, int_row
 
+HEARTBEAT = 1.0
+"""Seconds between the empty result messages that show the server is stepping."""
+
 
 class EnvServer(Participant):
     """Hosts the environments of every trial in flight."""
@@ -32,6 +38,7 @@ class EnvServer(Participant):
         self.in_tick: list[TrialEnvironment] = []
         self.replies: dict[str, dict[int, tuple[int, int]]] = {}
         self.deadline = 0.0
+        self.heartbeat = 0.0
         bus.subscribe(self.keys.episodes, self._on_episodes)
         bus.subscribe(self.keys.actions, self._on_action)
 
@@ -151,6 +158,9 @@ class EnvServer(Participant):
 
     def tick(self, now: float) -> None:
         super().tick(now)
+        if self.in_tick and now - self.heartbeat >= HEARTBEAT:
+            self.heartbeat = now
+            self.bus.publish(self.keys.result, encode("result", self.keys.run_id, trials=[]))
         if self.in_tick and now > self.deadline:
             missing = [a for a in self.agents if a not in self.replies]
             raise RunError(

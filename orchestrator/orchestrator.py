@@ -309,6 +309,8 @@ class Orchestrator(Component):
             self.rejections.add(key, exc.reason)
             return
         self.last_news = time.monotonic()
+        if not results:
+            return  # the env server's heartbeat: it is stepping a long episode
         commands, released = [], []
         for trial, episode, steps, ret, disc, entries in results:
             e = self.schedule[episode]

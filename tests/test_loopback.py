@@ -1,12 +1,14 @@
 """The components on the in-process bus: determinism, batching, what agents receive,
 and rejection of malformed messages on every topic."""
 
+import time
+
 import msgpack
 import pytest
 import zenoh
 
 from agent_node.node import AgentNode
-from env_server.server import EnvServer
+from env_server.server import HEARTBEAT, EnvServer
 from moomdp.bus import LoopbackBus
 from moomdp.component import Component, RunError, serve
 from moomdp.config import RunConfig
@@ -224,3 +226,23 @@ def test_a_component_of_another_schema_or_configuration_is_named_when_refused():
         serve(bus, comps)
     assert "miner-1 (agent; it speaks schema version 2)" in str(err.value)
     assert "miner-2 (agent; it runs another configuration)" in str(err.value)
+
+
+def test_an_episode_longer_than_the_timeout_keeps_the_run_alive():
+    """The env server's heartbeat, not an episode's end, is what the orchestrator's
+    timeout waits for: a long episode is not a dead server."""
+    bus = LoopbackBus()
+    config = RunConfig(run_id="t", trials=1, episodes=5)
+    orch = Orchestrator(bus, config, timeout=HEARTBEAT + 0.2)
+    env = EnvServer(bus, "t")
+    comps = [orch, env, *(AgentNode(bus, "t", a) for a in config.agent_ids)]
+    while not (env.in_tick and env.in_tick[0].step >= 3):  # into the first episode
+        bus.dispatch(0.01, limit=1)
+        for c in comps:
+            c.tick(time.monotonic())
+    time.sleep(HEARTBEAT + 0.3)  # the episode goes on past the orchestrator's timeout
+    env.tick(time.monotonic())
+    while bus.dispatch(0.01, limit=1) and env.in_tick[0].step < 6:
+        pass
+    orch.tick(time.monotonic())  # raised "no episode result" before the heartbeat
+    assert orch.episodes_done == 0 and not orch.finished
