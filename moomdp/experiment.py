@@ -27,6 +27,35 @@ from moomdp.table2 import table2
 
 CHECKPOINTS = (700, 1700, 5000)
 
+CHECKED = """## What was checked
+
+SAQL and MAQL learn faster per episode here than in the original, with either preset.
+Each candidate cause was run on this map (seed 0) and compared with the original curves:
+
+- **Preset.** `--preset bracis2016` (3 inner walls and a noop action, what the original
+  code ran): SAQL 269 ± 36 and MAQL 330 ± 24 at episode 5000 over 10 trials, the same gap.
+- **Episode-start permutation.** Swapping each object with a random other one instead of
+  a random cycle: SAQL 295 ± 35 at 5000 over 5 trials, the same gap.
+- **Tie-breaking.** A greedy choice that takes the first of the tied actions instead of a
+  random one. SAQL: 252 ± 35 at episode 700 and 20 ± 4 steps over 6 trials, against the
+  original's 192 ± 9 and 527 ± 106, so no closer. MAQL: its learning episodes never end.
+  Trial 0 hit a 2,000,000-step cap in each of its first 5 episodes (73 to 498 steps with
+  random ties), because every miner heads north from every unseen state. The original
+  finished 700 episodes, so it cannot have broken ties that way.
+- **SAQL's gold with identities** instead of Table II's multiset: 32 ± 46 at episode 700
+  over 6 trials, far below the original's 192 ± 9, so that is not it either.
+- **The original's evaluation cap.** Its SAQL greedy episodes average more than 500 moves
+  at episodes 100-900 (509-599). Late in the run its mean steps move in multiples of
+  about 13.8 (27.5 at episode 2500, 41.3 at 2600, 55.1 at 2700). That is what one trial
+  in 70 going from about 27 to 1000 moves does. So its greedy SAQL episodes were capped
+  at 1000 single moves, not 500. This changes how stuck episodes count in the steps
+  curve, but not the discounted return (0.9^500 is about 1e-23).
+
+The published results rule out each of these causes, and allow no further check. So
+the SAQL and MAQL gaps remain unexplained. DOO-Q and DQL, whose update and tie-breaking
+GOLDMINE.md states exactly, agree with the original.
+"""
+
 
 def chunks(config: RunConfig, size: int) -> list[RunConfig]:
     """``config``'s trials split into runs of at most ``size`` trials."""
@@ -163,8 +192,8 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
         "",
         "(outside): this project's mean lies outside the original's 95% confidence interval, but the",
         "two intervals overlap: a gap within what this run's trials can tell apart from chance.",
-        "(disjoint): the two intervals do not overlap: a real difference. For what was checked",
-        "(preset, episode-start permutation) see the README, *The experiment against the paper*.",
+        "(disjoint): the two intervals do not overlap: a real difference; *What was checked* below",
+        "says what could cause it.",
         "",
     ]
     for metric in ("discounted_return", "steps"):
@@ -198,4 +227,6 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
         "|---|---|---|",
     ]
     lines += [f"| {alg} | {usage[alg][0]} | {usage[alg][1]} |" for alg in algorithms]
+    if (spec.width, spec.height, spec.miners, spec.gold) == (5, 5, 3, 6):  # the original's map
+        lines += ["", CHECKED]
     (out / "summary.md").write_text("\n".join(lines) + "\n")

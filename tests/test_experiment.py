@@ -47,7 +47,9 @@ def test_experiment_runs_resumes_and_reports(tmp_path):
     for name in ("figure2_discounted_return.png", "figure3_steps.png", "table2.md", "summary.md"):
         assert (tmp_path / name).stat().st_size > 100
     assert "| saql | 1.15e+10 | 15 | 1.73e+11 |" in (tmp_path / "table2.md").read_text()
-    assert "| dooq | 20 |" in (tmp_path / "summary.md").read_text()
+    summary = (tmp_path / "summary.md").read_text()
+    assert "| dooq | 20 |" in summary
+    assert "## What was checked" in summary  # the original's map: its gaps are explained
     assert json.loads((tmp_path / "dooq" / "trials-0-1" / "usage.json").read_text())["peak_rss_mib"] > 10
     (tmp_path / "saql" / "trials-2-2" / "results.csv").unlink()  # as if interrupted there
     again = moomdp("experiment", *ARGS, "--out", str(tmp_path))
