@@ -70,15 +70,17 @@ class AgentNode(Participant):
             self.deferred = (key, payload)  # u_{k-1} is still on its way
             return
         self.last_tick = tick
-        replies = []
+        actions, sizes = [], []
         for trial, episode, step, evaluation, reward, done, state in entries:
             agent = self.trials[trial]
             joint = joints[trial][2] if self.observes_joint and step else None
-            action = agent.observe(episode, step, evaluation, reward, done, state, joint)
-            replies.append((trial, episode, step, action, agent.learner.entries))
+            actions.append(agent.observe(episode, step, evaluation, reward, done, state, joint))
+            sizes.append(agent.learner.entries)
         self.bus.publish(
             self.action_key,
-            encode("action", self.keys.run_id, agent=self.ident, tick=tick, trials=replies),
+            encode(
+                "action", self.keys.run_id, agent=self.ident, tick=tick, actions=bytes(actions), entries=sizes
+            ),
         )
 
     def _on_joint(self, key: str, payload: bytes) -> None:

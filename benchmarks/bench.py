@@ -29,7 +29,9 @@ import threading
 import time
 from pathlib import Path
 
+from moomdp.codec import StateCodec
 from moomdp.config import RunConfig
+from moomdp.goldmine import Goldmine
 from moomdp.launch import free_port, run_loopback, run_processes, wait_for_port
 from moomdp.protocol import encode
 
@@ -37,7 +39,9 @@ PING, PONG = "bench/ping", "bench/pong"
 
 
 def step_message_size() -> int:
-    objects = {"miner": [[i, 2, 3] for i in range(3)], "gold": [[i, 4, 4] for i in range(6)]}
+    domain = Goldmine(RunConfig().spec)
+    codec = StateCodec(domain.dynamic_classes, domain.object_counts)
+    objects = codec.encode({"miner": [(2, 3)] * 3, "gold": [(4, 4)] * 6})
     return len(encode("state", "goldmine", tick=123456, trials=[[0, 1234, 56, False, 81.0, 0, objects]]))
 
 

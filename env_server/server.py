@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from moomdp.bus import Bus
+from moomdp.codec import StateCodec
 from moomdp.component import Participant, RunError
 from moomdp.config import RunConfig
 from moomdp.episode import TrialEnvironment
@@ -36,7 +37,7 @@ class EnvServer(Participant):
         self.active: dict[int, TrialEnvironment] = {}  # an episode in flight or ending
         self.tick_no = 0
         self.in_tick: list[TrialEnvironment] = []
-        self.replies: dict[str, dict[int, tuple[int, int]]] = {}
+        self.replies: dict[str, tuple[bytes, tuple[int, ...]]] = {}  # agent -> (actions, entries)
         self.deadline = 0.0
         self.heartbeat = 0.0
         bus.subscribe(self.keys.episodes, self._on_episodes)
@@ -48,6 +49,7 @@ class EnvServer(Participant):
         self.agents = config.agent_ids
         self.action_range = {r.id: r.n_actions for r in config.roles}
         self.publish_joint = any(r.observes_joint for r in config.roles)
+        self.codec = StateCodec(self.domain.dynamic_classes, self.domain.object_counts)
 
     def new_trial(self, trial: int) -> TrialEnvironment:
         return TrialEnvironment(self.domain, self.config.seed, trial)
@@ -91,16 +93,9 @@ class EnvServer(Participant):
         self.tick_no += 1
         self.replies = {}
         self.deadline = time.monotonic() + self.timeout
+        objects = self.codec.encode
         entries = [
-            [
-                env.trial,
-                env.episode,
-                env.step,
-                env.evaluation,
-                env.reward,
-                env.done,
-                {name: [[i, *o] for i, o in enumerate(objs)] for name, objs in env.state.items()},
-            ]
+            [env.trial, env.episode, env.step, env.evaluation, env.reward, env.done, objects(env.state)]
             for env in self.in_tick
         ]
         self.bus.publish(
@@ -119,33 +114,36 @@ class EnvServer(Participant):
                 raise ProtocolError("stale tick")
             if agent in self.replies:
                 raise ProtocolError("duplicate")
-            rows = [int_row(r, 5, "action entry") for r in field(msg, "trials", tuple)]
-            if [r[:3] for r in rows] != [(e.trial, e.episode, e.step) for e in self.in_tick]:
+            actions, entries = field(msg, "actions", bytes), field(msg, "entries", tuple)
+            if len(actions) != len(self.in_tick) or len(entries) != len(self.in_tick):
                 raise ProtocolError("entries do not match the tick")
-            for env, (_, _, _, action, _) in zip(self.in_tick, rows):
-                expected_none = env.done != RUNNING
-                if (action == NO_ACTION) != expected_none or not -1 <= action < self.action_range[agent]:
-                    raise ProtocolError("action out of range")
+            limit = self.action_range[agent]
+            for env, action, size in zip(self.in_tick, actions, entries):
+                if env.done == RUNNING:
+                    if action >= limit:
+                        raise ProtocolError("action out of range")
+                elif action != NO_ACTION or type(size) is not int:
+                    raise ProtocolError("action for an episode that is over")
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
             return
-        self.replies[agent] = {r[0]: (r[3], r[4]) for r in rows}
+        self.replies[agent] = (actions, entries)
         if len(self.replies) == len(self.agents):
             self._advance()
 
     def _advance(self) -> None:
         results, joints = [], []
-        for env in self.in_tick:
-            answers = [self.replies[a][env.trial] for a in self.agents]
+        replies = [self.replies[a] for a in self.agents]
+        for i, env in enumerate(self.in_tick):
             if env.done == RUNNING:
                 joint: list[int | None] = [None] * self.config.spec.miners  # None: does not move
-                for role, (action, _) in zip(self.roles, answers):
-                    miner, move = role.moves(action)
+                for role, (actions, _) in zip(self.roles, replies):
+                    miner, move = role.moves(actions[i])
                     joint[miner] = move
                 joints.append([env.trial, env.episode, env.step, joint])
                 env.act(joint)
             else:
-                entries = sum(n for _, n in answers) / len(answers)
+                entries = sum(sizes[i] for _, sizes in replies) / len(replies)
                 results.append([env.trial, env.episode, env.step, env.ret, env.discounted, entries])
                 del self.active[env.trial]
         if self.publish_joint and joints:

@@ -53,8 +53,8 @@ class LearningAgent:
     @staticmethod
     def codec(config: RunConfig) -> StateCodec:
         """The codec of the objects an agent of ``config`` receives."""
-        spec = config.spec
-        return StateCodec(Goldmine(spec).dynamic_classes, {"miner": spec.miners, "gold": spec.gold})
+        domain = Goldmine(config.spec)
+        return StateCodec(domain.dynamic_classes, domain.object_counts)
 
     def key(self, state: Mapping[str, Sequence[int]]) -> int:
         """κ(s, z) of a state in object codes, packed into one int."""

@@ -1,14 +1,19 @@
-"""Received objects as small integer codes, and κ keys as single ints.
+"""Objects on the wire as integer codes, and κ keys as single ints.
 
-An agent node checks every object it receives and keys its Q-table with κ(s, z).
-Mapping each possible row ``(id, *attributes)`` to the integer code of its attribute
-values does the check, strips the id and encodes in one dict lookup; codes sort like
-the attribute tuples, so multisets (sorted codes) mean what they did. A key of codes
-then packs into one int: hashed in O(1) and a fraction of a tuple's memory.
+An object's code is the index of its attribute values among all the values its class
+allows, in sorted order (a mixed-radix number: on a 5×5 grid a miner at (x, y) is
+``5 * x + y``; gold, whose coordinates also take -1, is ``6 * (x + 1) + (y + 1)``).
+A state message carries each class's objects as one byte string of codes in id
+order, one byte per object (two, little-endian, for a class with more than 256
+values), so an agent node checks a whole class with a length and a ``max`` and never
+rebuilds a row. Codes sort like the attribute tuples, so multisets (sorted codes)
+mean what they did, and a key of codes packs into one int: hashed in O(1) and a
+fraction of a tuple's memory.
 """
 
 from __future__ import annotations
 
+import sys
 from array import array
 from collections.abc import Mapping, Sequence
 
@@ -20,39 +25,58 @@ class StateCodec:
     """Codes for ``counts[name]`` objects of each class in ``classes``."""
 
     def __init__(self, classes: Sequence[ObjectClass], counts: Mapping[str, int]) -> None:
-        self.tables: dict[str, list[dict[tuple, int]]] = {}
-        self.codes: dict[str, dict[tuple, int]] = {}
-        for cls in classes:
-            values = sorted(cls.object_states())
-            self.codes[cls.name] = {v: code for code, v in enumerate(values)}
-            self.tables[cls.name] = [
-                {(i, *v): code for code, v in enumerate(values)} for i in range(counts[cls.name])
-            ]
-        wide = max(len(c) for c in self.codes.values()) > 256
-        self.pack = _pack_wide if wide else _pack_bytes
+        self.values: dict[str, list[tuple[int, ...]]] = {c.name: sorted(c.object_states()) for c in classes}
+        self.codes = {name: {v: code for code, v in enumerate(vs)} for name, vs in self.values.items()}
+        self.counts = {name: counts[name] for name in self.values}
+        self.wide = {name: len(vs) > 256 for name, vs in self.values.items()}
+        self.pack = _pack_wide if any(self.wide.values()) else _pack_bytes
 
-    def decode(self, objects: object) -> dict[str, list[int]]:
-        """``{class: [[id, *attributes], ...]}`` as received, to codes in id order.
+    def encode(self, state: Mapping[str, Sequence[Sequence[int]]]) -> dict[str, bytes]:
+        """A concrete state (attribute values per object) as it goes on the wire."""
+        out = {}
+        for name, codes in self.codes.items():
+            data = [codes[tuple(o)] for o in state[name]]
+            out[name] = _wide_bytes(data) if self.wide[name] else bytes(data)
+        return out
+
+    def decode(self, objects: object) -> dict[str, Sequence[int]]:
+        """Received objects to codes in id order, each one checked.
 
         Raises:
-            ProtocolError: a class is missing, an object count, id or value is wrong.
+            ProtocolError: a class is missing, an object count or code is wrong.
         """
         if not isinstance(objects, dict):
             raise ProtocolError("bad objects")
         state = {}
-        for name, tables in self.tables.items():
-            rows = objects.get(name)
-            if not isinstance(rows, tuple) or len(rows) != len(tables):
+        for name, count in self.counts.items():
+            data = objects.get(name)
+            wide = self.wide[name]
+            if type(data) is not bytes or len(data) != count * (2 if wide else 1):
                 raise ProtocolError(f"bad {name} objects")
-            try:
-                state[name] = list(map(dict.__getitem__, tables, rows))
-            except (KeyError, TypeError):
-                raise ProtocolError(f"bad {name} objects") from None
+            codes = _wide_codes(data) if wide else data
+            if count and max(codes) >= len(self.values[name]):
+                raise ProtocolError(f"bad {name} objects")
+            state[name] = codes
         return state
 
-    def encode(self, state: Mapping[str, Sequence[Sequence[int]]]) -> dict[str, list[int]]:
-        """A concrete state (attribute values per object) to codes."""
-        return {name: [self.codes[name][tuple(o)] for o in state[name]] for name in self.tables}
+    def attributes(self, objects: Mapping[str, Sequence[int]]) -> dict[str, list[tuple[int, ...]]]:
+        """Decoded codes back to attribute values (for display)."""
+        return {name: [self.values[name][c] for c in codes] for name, codes in objects.items()}
+
+
+def _wide_bytes(codes: list[int]) -> bytes:
+    data = array("H", codes)
+    if sys.byteorder == "big":
+        data.byteswap()
+    return data.tobytes()
+
+
+def _wide_codes(data: bytes) -> list[int]:
+    codes = array("H")
+    codes.frombytes(data)
+    if sys.byteorder == "big":
+        codes.byteswap()
+    return codes.tolist()
 
 
 def _pack_bytes(key: Sequence[int]) -> int:

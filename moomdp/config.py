@@ -10,6 +10,7 @@ from typing import Any
 
 from moomdp.algorithms import ALGORITHMS, Role, roles
 from moomdp.goldmine import PRESETS, GoldmineSpec
+from moomdp.protocol import NO_ACTION
 
 RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 
@@ -84,6 +85,8 @@ class RunConfig:
         for ok, message in checks:
             if not ok:
                 raise ConfigError(message)
+        if max(r.n_actions for r in self.roles) >= NO_ACTION:
+            raise ConfigError(f"{self.algorithm} on {self.miners} miners has too many actions for one byte")
 
     @cached_property
     def spec(self) -> GoldmineSpec:
@@ -96,7 +99,7 @@ class RunConfig:
             gamma=self.gamma,
         )
 
-    @property
+    @cached_property
     def trial_numbers(self) -> range:
         return range(self.first_trial, self.first_trial + self.trials)
 

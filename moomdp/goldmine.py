@@ -173,6 +173,11 @@ class Goldmine(MOOMDP):
         n_pairs = sum(a == b for a, b in combinations(cells, 2))
         return 100.0 * n_gold * self.spec.gamma ** (2 * n_pairs + 1.5 * events["wall"])
 
+    @property
+    def object_counts(self) -> dict[str, int]:
+        """The number of objects of each dynamic class."""
+        return {"miner": self.spec.miners, "gold": self.spec.gold}
+
     @staticmethod
     def is_terminal(state: State) -> bool:
         return all(g[0] < 0 for g in state["gold"])

@@ -1,9 +1,12 @@
 """The wire protocol: key expressions, msgpack message schemas and their validation.
 
 Every message is a msgpack map with ``v`` (schema version), ``kind`` and ``run`` (run
-id); step messages carry a list of per-trial entries, each naming its trial, episode
-and step, so a stale or foreign message is recognised and one message serves many
-trials. The README documents every schema for clients in other languages.
+id). A state message carries one entry per trial in flight, each naming its trial,
+episode and step, under a tick number that is never reused; an agent's answer is
+the tick and one action byte per entry, in the entries' order, so a stale or foreign
+message is recognised and one message serves many trials. Objects travel as byte
+strings of codes (:mod:`moomdp.codec`). The README documents every schema for
+clients in other languages.
 """
 
 from __future__ import annotations
@@ -15,12 +18,12 @@ from typing import Any
 
 import msgpack
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 MAX_PAYLOAD = 4 * 1024 * 1024
 
 # done flags of a state entry
 RUNNING, TERMINAL, TRUNCATED = 0, 1, 2
-NO_ACTION = -1
+NO_ACTION = 255  # the action byte that answers an entry whose episode is over
 
 
 class ProtocolError(ValueError):

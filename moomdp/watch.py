@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 
 from moomdp.bus import Bus
+from moomdp.codec import StateCodec
 from moomdp.config import ConfigError, RunConfig
 from moomdp.goldmine import Goldmine
 from moomdp.protocol import Keys, ProtocolError, decode
@@ -30,7 +31,9 @@ def watch(open_bus: Callable[[], Bus], run_id: str, trial: int, out=sys.stdout) 
             config = RunConfig.from_dict(decode(payload, "config", run_id).get("config"))
         except (ProtocolError, ConfigError):
             return
-        view["config"], view["domain"] = config, Goldmine(config.spec)
+        domain = Goldmine(config.spec)
+        view["config"], view["domain"] = config, domain
+        view["codec"] = StateCodec(domain.dynamic_classes, domain.object_counts)
 
     def on_state(key: str, payload: bytes) -> None:
         try:
@@ -83,7 +86,10 @@ def frame(view: dict, run_id: str, trial: int) -> list[str]:
     if domain is None or entry is None:
         return lines + ["waiting for the run..."]
     _, episode, step, evaluation, reward, done, objects = entry
-    state = {name: [o[1:] for o in objs] for name, objs in objects.items()}
+    try:
+        state = view["codec"].attributes(view["codec"].decode(objects))
+    except ProtocolError:
+        return lines + ["(a state message with malformed objects)"]
     kind = "greedy evaluation" if evaluation else "learning"
     status = ("", " (all gold collected)", " (step cap)")[done] if done in (0, 1, 2) else ""
     lines += [

@@ -50,7 +50,7 @@ def garbage(endpoint, run_id, seconds):
                     msgpack.packb({"v": 99, "kind": kind, "run": run_id}),
                     encode(kind, "another-run", tick=1, trials=[]),
                     encode(kind, run_id, tick="one", trials=7, id=3, cmd=[], config=None),
-                    encode(kind, run_id, agent="miner-1", tick=0, trials=[[0, 0, 0, 1, 0]]),  # stale
+                    encode(kind, run_id, agent="miner-1", tick=0, actions=b"\x01", entries=[0]),  # stale
                 ):
                     bus.publish(key, payload)
                     sent += 1

@@ -60,16 +60,23 @@ def test_distinct_abstract_states_get_distinct_keys():
     assert len(keys) == 25
 
 
+def test_codes_on_the_wire_are_the_documented_mixed_radix_numbers():
+    codec = LearningAgent.codec(RunConfig())
+    wire = codec.encode(S)
+    assert wire["miner"] == bytes([5 * x + y for x, y in S["miner"]])
+    assert wire["gold"] == bytes([6 * (x + 1) + (y + 1) for x, y in S["gold"]])
+    assert codec.attributes(codec.decode(wire)) == {name: list(map(tuple, objs)) for name, objs in S.items()}
+
+
 def test_codec_rejects_malformed_objects():
     codec = LearningAgent.codec(RunConfig())
-    good = {"miner": ((0, 0, 0), (1, 1, 2), (2, 3, 3)), "gold": tuple((i, 1, 1) for i in range(6))}
-    assert codec.decode(good) == codec.encode({"miner": S["miner"], "gold": [(1, 1)] * 6})
+    good = codec.encode(S)
+    assert codec.decode(good) == good
     bad = [
         {**good, "miner": good["miner"][:2]},  # an object missing
-        {**good, "miner": ((0, 0, 0), (2, 1, 2), (1, 3, 3))},  # ids out of order
-        {**good, "miner": ((0, 5, 0), (1, 1, 2), (2, 3, 3))},  # off the grid
-        {**good, "miner": ((0, -1, -1), (1, 1, 2), (2, 3, 3))},  # miners are never "collected"
-        {**good, "gold": [[0, 1]]},  # wrong shape and type
+        {**good, "miner": bytes([25, 0, 0])},  # off the grid (codes 0-24)
+        {**good, "gold": bytes([36] * 6)},  # gold codes are 0-35
+        {**good, "gold": list(good["gold"])},  # not a byte string
         {"miner": good["miner"]},  # a class missing
         [1, 2],
     ]
@@ -86,3 +93,8 @@ def test_large_maps_pack_wide_codes():
     moved = {"miner": [(19, 18)] + [(19, 19)] * 11, "gold": base["gold"]}
     assert agent.key(codec.encode(base)) != agent.key(codec.encode(moved))
     assert len(codec.codes["gold"]) == 21 * 21 > 256
+    wire = codec.encode(moved)
+    assert len(wire["gold"]) == 2 * 96  # two bytes per code
+    assert codec.attributes(codec.decode(wire)) == moved
+    with pytest.raises(ProtocolError):
+        codec.decode({**wire, "gold": (21 * 21).to_bytes(2, "little") * 96})

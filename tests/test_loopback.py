@@ -107,34 +107,38 @@ class Saboteur(Component):
         bad = {
             "random bytes": b"\x93\xff\x00garbage",
             "not msgpack map": msgpack.packb([1, 2, 3]),
-            "wrong schema": msgpack.packb({"v": 2, "kind": "state", "run": "t"}),
+            "wrong schema": msgpack.packb({"v": 1, "kind": "state", "run": "t"}),
             "foreign run": encode("state", "other", tick=tick + 1, trials=[entry]),
             "wrong types": encode("state", "t", tick="x", trials=5),
             "truncated": payload[: len(payload) // 2],
         }
+        n = len(entries)
+        miners = b"\xff" * len(entry[6]["miner"])
+        off_grid = [*entry[:2], entry[2] + 1, *entry[3:6], {**entry[6], "miner": miners}]  # the next step
+
+        def action(tick_, actions):
+            return encode("action", "t", agent="miner-0", tick=tick_, actions=actions, entries=[0] * n)
+
         hostile = {
+            self.keys.action("miner-0"): [
+                action(tick - 1, bytes(n)),  # stale
+                action(tick, bytes([77] * n)),  # out of range
+                action(tick, bytes(n + 1)),  # another set of entries
+                action(tick, [0] * n),  # actions not a byte string
+                # the key and the agent disagree
+                encode("action", "t", agent="miner-1", tick=tick, actions=b"", entries=[]),
+            ],
+            self.keys.action("miner-9"): [
+                encode("action", "t", agent="miner-9", tick=tick, actions=bytes(n), entries=[0] * n)
+            ],
             self.keys.state: [
                 encode("state", "t", tick=tick, trials=[entry]),  # stale: already seen
                 encode("state", "t", tick=tick + 10**6, trials=[[99, *entry[1:]]]),  # unknown trial
                 encode(
                     "state", "t", tick=tick + 10**6, trials=[[entry[0], entry[1], entry[2] + 5, *entry[3:]]]
                 ),
+                encode("state", "t", tick=tick + 10**6, trials=[off_grid]),
             ],
-            self.keys.action("miner-0"): [
-                encode("action", "t", agent="miner-0", tick=tick - 1, trials=[]),  # stale
-                encode(
-                    "action", "t", agent="miner-0", tick=tick, trials=[[*e[:3], 77, 0] for e in msg["trials"]]
-                ),
-                encode(  # another episode
-                    "action",
-                    "t",
-                    agent="miner-0",
-                    tick=tick,
-                    trials=[[e[0], e[1] + 1, e[2], 1, 0] for e in msg["trials"]],
-                ),
-                encode("action", "t", agent="miner-1", tick=tick, trials=[]),  # key/agent mismatch
-            ],
-            self.keys.action("miner-9"): [encode("action", "t", agent="miner-9", tick=tick, trials=[])],
             self.keys.episodes: [
                 encode("episodes", "t", trials=[[0, 0, 0, 0]]),  # out of order or finished
                 encode("episodes", "t", trials=[[7, 0, 0, 0]]),  # no such trial
@@ -166,6 +170,8 @@ def test_malformed_messages_on_every_topic_are_counted_and_change_nothing(refere
     assert env.rejections.counts[("moomdp/t/action/miner-0", "stale tick")] > 0
     assert env.rejections.counts[("moomdp/t/action/miner-0", "action out of range")] > 0
     assert env.rejections.counts[("moomdp/t/action/miner-0", "entries do not match the tick")] > 0
+    assert env.rejections.counts[("moomdp/t/action/miner-0", "bad field actions")] > 0
+    assert agents[0].rejections.counts[("moomdp/t/state", "bad miner objects")] > 0
     assert agents[0].rejections.counts[("moomdp/t/state", "foreign run")] > 0
     assert agents[0].rejections.counts[("moomdp/t/state", "step out of sequence")] > 0
     assert orch.rejections.counts[("moomdp/t/result", "unexpected episode")] > 0
@@ -220,11 +226,11 @@ def test_a_component_of_another_schema_or_configuration_is_named_when_refused():
     config = RunConfig(run_id="t", trials=1, episodes=5)
     comps = [Orchestrator(bus, config, timeout=0.5), EnvServer(bus, "t"), AgentNode(bus, "t", "miner-0")]
     keys = Keys("t")
-    bus.publish(keys.ready, msgpack.packb({"v": 2, "kind": "ready", "run": "t", "id": "miner-1"}))
+    bus.publish(keys.ready, msgpack.packb({"v": 1, "kind": "ready", "run": "t", "id": "miner-1"}))
     bus.publish(keys.ready, encode("ready", "t", role="agent", id="miner-2", config="0123456789abcdef"))
     with pytest.raises(RunError) as err:
         serve(bus, comps)
-    assert "miner-1 (agent; it speaks schema version 2)" in str(err.value)
+    assert "miner-1 (agent; it speaks schema version 1)" in str(err.value)
     assert "miner-2 (agent; it runs another configuration)" in str(err.value)
 
 

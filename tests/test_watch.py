@@ -1,15 +1,19 @@
 """The live view: what one frame shows of a state message."""
 
+from moomdp.codec import StateCodec
 from moomdp.config import RunConfig
 from moomdp.goldmine import Goldmine
 from moomdp.watch import frame
 
 
 def test_frame_shows_the_grid_step_episode_and_rewards():
-    config = RunConfig(run_id="w")
-    objects = {"miner": ((0, 0, 4), (1, 0, 4), (2, 3, 0)), "gold": ((0, 4, 4), (1, -1, -1), (2, 2, 2))}
+    config = RunConfig(run_id="w", gold=3)
+    domain = Goldmine(config.spec)
+    codec = StateCodec(domain.dynamic_classes, domain.object_counts)
+    objects = codec.encode({"miner": [(0, 4), (0, 4), (3, 0)], "gold": [(4, 4), (-1, -1), (2, 2)]})
     view = {
-        "domain": Goldmine(config.spec),
+        "domain": domain,
+        "codec": codec,
         "entry": (0, 12, 7, False, 100.0, 0, objects),
         "tick": 99,
         "results": [(0, 11, 30, 500.0, 120.5, 10.0)],
@@ -31,3 +35,16 @@ def test_frame_shows_the_grid_step_episode_and_rewards():
 
 def test_frame_before_the_run_starts():
     assert frame({"domain": None, "entry": None}, "w", 0)[-1] == "waiting for the run..."
+
+
+def test_frame_of_malformed_objects():
+    config = RunConfig(run_id="w")
+    domain = Goldmine(config.spec)
+    view = {
+        "domain": domain,
+        "codec": StateCodec(domain.dynamic_classes, domain.object_counts),
+        "entry": (0, 1, 2, False, 0.0, 0, {"miner": b"\xff\x00\x00", "gold": bytes(6)}),
+        "tick": 3,
+        "results": [],
+    }
+    assert frame(view, "w", 0)[-1] == "(a state message with malformed objects)"
