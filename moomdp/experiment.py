@@ -52,8 +52,15 @@ Each candidate cause was run on this map (seed 0) and compared with the original
   curve, but not the discounted return (0.9^500 is about 1e-23).
 
 The published results rule out each of these causes, and allow no further check. So
-the SAQL and MAQL gaps remain unexplained. DOO-Q and DQL, whose update and tie-breaking
-GOLDMINE.md states exactly, agree with the original.
+the SAQL and MAQL gaps remain unexplained.
+
+DOO-Q, whose update and tie-breaking GOLDMINE.md states exactly, lies on the original's
+curve. DQL has the same rules; its steps agree with the original at every checkpoint.
+Its discounted return at episode 5000 lies above the original's interval (seed 0, 70
+trials: 159.7 ± 21.3 against 120.0 ± 18.6), the two intervals just touching. The
+preset is the next thing to try there: the original ran DQL with a sixth action, noop,
+which enlarges its table by a fifth. That run (DQL, 70 trials, `--preset bracis2016`)
+was not made: it takes about 1.5 hours on this machine.
 """
 
 
