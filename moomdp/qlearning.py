@@ -2,25 +2,22 @@
 
     Q(s, a) <- Q(s, a) + alpha * (r + gamma * max_a' Q(s', a') - Q(s, a))
 
-Epsilon-greedy, greedy ties broken by the seeded generator. A state's row starts
-with every value at UNSEEN, a -0.0 that equals 0.0 in every comparison and sum, so
-the arithmetic is Q-learning's from 0; only its identity tells an entry the table has
-never updated, which is what the entry count counts.
+Epsilon-greedy, greedy ties broken by the seeded generator. A state's row holds only
+the actions it has updated (a value never updated is 0), so a MAQL row of 125 joint
+actions costs what its two or three visited ones do. Rewards are non-negative, so
+every value stays >= 0 and the maximum of a row is that of its stored values, or 0.
 """
 
 from __future__ import annotations
 
-import math
 import random
 from collections.abc import Hashable
 
 from moomdp.seeding import below
 
-UNSEEN = -0.0
-
 
 class QLearning:
-    """A sparse table: a row of ``n_actions`` values per visited state."""
+    """A sparse table: per visited state, the values of the actions updated there."""
 
     def __init__(
         self, n_actions: int, rng: random.Random, alpha: float = 0.2, gamma: float = 0.9, epsilon: float = 0.1
@@ -30,27 +27,25 @@ class QLearning:
         self.alpha = alpha
         self.gamma = gamma
         self.epsilon = epsilon
-        self.table: dict[Hashable, list[float]] = {}
+        self.table: dict[Hashable, dict[int, float]] = {}
         self.entries = 0
 
     def value(self, key: Hashable, action: int) -> float:
-        row = self.table.get(key)
-        return 0.0 if row is None else row[action]
+        return self.table.get(key, {}).get(action, 0.0)
 
     def max_value(self, key: Hashable) -> float:
         row = self.table.get(key)
-        return 0.0 if row is None else max(row)
+        return max(row.values()) if row else 0.0
 
     def greedy(self, key: Hashable) -> int:
-        """An action of maximal value, ties broken at random."""
+        """An action of maximal value, ties broken at random among them in action order."""
         row = self.table.get(key)
-        if row is None:
-            return below(self.rng, self.n_actions)
-        best = max(row)
-        if row.count(best) == 1:
-            return row.index(best)
-        ties = [a for a, v in enumerate(row) if v == best]
-        return ties[below(self.rng, len(ties))]
+        best = max(row.values()) if row else 0.0
+        if best > 0.0:
+            ties = sorted(a for a, v in row.items() if v == best)
+        else:  # every action not stored is at 0 too
+            ties = [a for a in range(self.n_actions) if not row or row.get(a, 0.0) == 0.0]
+        return ties[0] if len(ties) == 1 else ties[below(self.rng, len(ties))]
 
     def act(self, key: Hashable, explore: bool) -> int:
         if explore and self.rng.random() < self.epsilon:
@@ -62,27 +57,23 @@ class QLearning:
         target = reward if next_key is None else reward + self.gamma * self.max_value(next_key)
         row = self.table.get(key)
         if row is None:
-            row = self.table[key] = [UNSEEN] * self.n_actions
-        old = row[action]
-        if old is UNSEEN:
+            row = self.table[key] = {}
+        old = row.get(action)
+        if old is None:
             self.entries += 1
+            old = 0.0
         row[action] = old + self.alpha * (target - old)
 
     def snapshot(self) -> dict:
         """Everything needed to resume this learner exactly."""
         return {
-            "table": {s: list(row) for s, row in self.table.items()},
+            "table": {s: dict(row) for s, row in self.table.items()},
             "entries": self.entries,
             "rng": self.rng.getstate(),
         }
 
     def restore(self, snap: dict) -> None:
-        # Pickling keeps -0.0 but not its identity: make never-updated entries UNSEEN
-        # again (an update never yields -0.0: -0.0 + x * 0.0 is +0.0).
-        self.table = {
-            s: [UNSEEN if v == 0 and math.copysign(1.0, v) < 0 else v for v in row]
-            for s, row in snap["table"].items()
-        }
+        self.table = {s: dict(row) for s, row in snap["table"].items()}
         self.entries = snap["entries"]
         self.rng.setstate(snap["rng"])
 

@@ -1,6 +1,7 @@
 """The baselines: Q-learning's update, MAQL's joint actions, SAQL's one move per step,
 and who receives the joint action."""
 
+import pickle
 import random
 
 import pytest
@@ -89,3 +90,23 @@ def test_only_maql_nodes_receive_the_joint_action(algorithm):
             if y[2] == x[2] + 1
         ]
         assert max(moved) == 1 and len(moved) > 100
+
+
+def test_q_learning_breaks_ties_among_stored_and_unstored_zeros_alike():
+    q = QLearning(4, random.Random(3))
+    q.update("s", 2, 0.0, None)  # stored, but still 0: it ties with the three never updated
+    draws = random.Random(3)
+    assert [q.greedy("s") for _ in range(20)] == [draws.randrange(4) for _ in range(20)]
+    q.update("s", 1, 1.0, None)
+    assert q.greedy("s") == 1 and q.entries == 2
+
+
+def test_q_learning_snapshot_survives_pickling_and_resumes_exactly():
+    a = JointActionQLearning(5, 3, 1, random.Random(7))
+    for step in range(200):
+        a.update(step % 9, (step * 7) % 125, float(step % 3), (step + 1) % 9)
+        a.act(step % 9, explore=True)
+    b = JointActionQLearning(5, 3, 1, random.Random(0))
+    b.restore(pickle.loads(pickle.dumps(a.snapshot())))
+    assert b.table == a.table and b.entries == a.entries
+    assert [b.act(s, explore=True) for s in range(9)] == [a.act(s, explore=True) for s in range(9)]
