@@ -58,9 +58,11 @@ DOO-Q, whose update and tie-breaking GOLDMINE.md states exactly, lies on the ori
 curve. DQL has the same rules; its steps agree with the original at every checkpoint.
 Its discounted return at episode 5000 lies above the original's interval (seed 0, 70
 trials: 159.7 ± 21.3 against 120.0 ± 18.6), the two intervals just touching. The
-preset is the next thing to try there: the original ran DQL with a sixth action, noop,
-which enlarges its table by a fifth. That run (DQL, 70 trials, `--preset bracis2016`)
-was not made: it takes about 1.5 hours on this machine.
+preset is the likely cause: the original ran DQL with a sixth action, noop, and 3
+inner walls. Trials 0-19 with `--preset bracis2016` reach 128.4 ± 45.3 at episode
+5000, against 156.3 ± 44.4 for the same trials with the paper's preset. The paired
+difference is -27.9 (sd 82, so 1.5 standard errors): suggestive, not conclusive.
+Settling it needs the 70-trial `bracis2016` run.
 """
 
 
