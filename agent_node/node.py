@@ -104,7 +104,7 @@ class AgentNode(Participant):
             self._on_state(state_key, state_payload)
 
     def _parse(self, entry: object, config: RunConfig) -> tuple:
-        """Validate one state entry; return it with the objects as id-less rows."""
+        """Validate one state entry; return it with the objects as checked codes."""
         if not isinstance(entry, tuple) or len(entry) != 7:
             raise ProtocolError("bad state entry")
         trial, episode, step, evaluation, reward, done, objects = entry

@@ -40,7 +40,7 @@ PING, PONG = "bench/ping", "bench/pong"
 
 def step_message_size() -> int:
     domain = Goldmine(RunConfig().spec)
-    codec = StateCodec(domain.dynamic_classes, domain.object_counts)
+    codec = StateCodec.of(domain)
     objects = codec.encode({"miner": [(2, 3)] * 3, "gold": [(4, 4)] * 6})
     return len(encode("state", "goldmine", tick=123456, trials=[[0, 1234, 56, False, 81.0, 0, objects]]))
 

@@ -49,7 +49,7 @@ class EnvServer(Participant):
         self.agents = config.agent_ids
         self.action_range = {r.id: r.n_actions for r in config.roles}
         self.publish_joint = any(r.observes_joint for r in config.roles)
-        self.codec = StateCodec(self.domain.dynamic_classes, self.domain.object_counts)
+        self.codec = StateCodec.of(self.domain)
 
     def new_trial(self, trial: int) -> TrialEnvironment:
         return TrialEnvironment(self.domain, self.config.seed, trial)
@@ -140,13 +140,14 @@ class EnvServer(Participant):
                 for role, (actions, _) in zip(self.roles, replies):
                     miner, move = role.moves(actions[i])
                     joint[miner] = move
-                joints.append([env.trial, env.episode, env.step, joint])
+                if self.publish_joint:
+                    joints.append([env.trial, env.episode, env.step, joint])
                 env.act(joint)
             else:
                 entries = sum(sizes[i] for _, sizes in replies) / len(replies)
                 results.append([env.trial, env.episode, env.step, env.ret, env.discounted, entries])
                 del self.active[env.trial]
-        if self.publish_joint and joints:
+        if joints:
             self.bus.publish(
                 self.keys.joint, encode("joint", self.keys.run_id, tick=self.tick_no, trials=joints)
             )

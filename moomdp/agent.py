@@ -53,8 +53,7 @@ class LearningAgent:
     @staticmethod
     def codec(config: RunConfig) -> StateCodec:
         """The codec of the objects an agent of ``config`` receives."""
-        domain = Goldmine(config.spec)
-        return StateCodec(domain.dynamic_classes, domain.object_counts)
+        return StateCodec.of(Goldmine(config.spec))
 
     def key(self, state: Mapping[str, Sequence[int]]) -> int:
         """κ(s, z) of a state in object codes, packed into one int."""

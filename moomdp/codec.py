@@ -16,9 +16,13 @@ from __future__ import annotations
 import sys
 from array import array
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 from moomdp.formalism import ObjectClass
 from moomdp.protocol import ProtocolError
+
+if TYPE_CHECKING:
+    from moomdp.goldmine import Goldmine
 
 
 class StateCodec:
@@ -30,6 +34,11 @@ class StateCodec:
         self.counts = {name: counts[name] for name in self.values}
         self.wide = {name: len(vs) > 256 for name, vs in self.values.items()}
         self.pack = _pack_wide if any(self.wide.values()) else _pack_bytes
+
+    @classmethod
+    def of(cls, domain: Goldmine) -> StateCodec:
+        """The codec of ``domain``'s dynamic objects, which is what a state message carries."""
+        return cls(domain.dynamic_classes, domain.object_counts)
 
     def encode(self, state: Mapping[str, Sequence[Sequence[int]]]) -> dict[str, bytes]:
         """A concrete state (attribute values per object) as it goes on the wire."""

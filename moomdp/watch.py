@@ -33,7 +33,7 @@ def watch(open_bus: Callable[[], Bus], run_id: str, trial: int, out=sys.stdout) 
             return
         domain = Goldmine(config.spec)
         view["config"], view["domain"] = config, domain
-        view["codec"] = StateCodec(domain.dynamic_classes, domain.object_counts)
+        view["codec"] = StateCodec.of(domain)
 
     def on_state(key: str, payload: bytes) -> None:
         try:

@@ -79,3 +79,9 @@ def test_rejection_counts_stay_bounded_under_made_up_keys():
         r.add(f"moomdp/r/action/intruder-{i}", "unknown agent")
     assert len(r.counts) == Rejections.MAX_KINDS + 1
     assert r.total == 10_000 and r.counts[("(other keys)", "unknown agent")] == 10_000 - Rejections.MAX_KINDS
+
+
+def test_a_learner_whose_actions_do_not_fit_the_action_byte_is_refused():
+    assert RunConfig(algorithm="saql", miners=42).roles[0].n_actions == 210  # fits below 255
+    with pytest.raises(ConfigError, match="saql on 60 miners has too many actions for one byte"):
+        RunConfig(algorithm="saql", miners=60)

@@ -9,7 +9,7 @@ from moomdp.watch import frame
 def test_frame_shows_the_grid_step_episode_and_rewards():
     config = RunConfig(run_id="w", gold=3)
     domain = Goldmine(config.spec)
-    codec = StateCodec(domain.dynamic_classes, domain.object_counts)
+    codec = StateCodec.of(domain)
     objects = codec.encode({"miner": [(0, 4), (0, 4), (3, 0)], "gold": [(4, 4), (-1, -1), (2, 2)]})
     view = {
         "domain": domain,
@@ -42,7 +42,7 @@ def test_frame_of_malformed_objects():
     domain = Goldmine(config.spec)
     view = {
         "domain": domain,
-        "codec": StateCodec(domain.dynamic_classes, domain.object_counts),
+        "codec": StateCodec.of(domain),
         "entry": (0, 1, 2, False, 0.0, 0, {"miner": b"\xff\x00\x00", "gold": bytes(6)}),
         "tick": 3,
         "results": [],
