@@ -21,6 +21,7 @@ from moomdp.component import Participant, RunError
 from moomdp.config import RunConfig
 from moomdp.episode import TrialEnvironment
 from moomdp.goldmine import Goldmine
+from moomdp.goldmine_codes import CodedGoldmine
 from moomdp.protocol import NO_ACTION, RUNNING, ProtocolError, decode, encode, field, int_row
 
 HEARTBEAT = 1.0
@@ -50,9 +51,10 @@ class EnvServer(Participant):
         self.action_range = {r.id: r.n_actions for r in config.roles}
         self.publish_joint = any(r.observes_joint for r in config.roles)
         self.codec = StateCodec.of(self.domain)
+        self.dynamics = CodedGoldmine(self.domain, self.codec)
 
     def new_trial(self, trial: int) -> TrialEnvironment:
-        return TrialEnvironment(self.domain, self.config.seed, trial)
+        return TrialEnvironment(self.domain, self.codec, self.dynamics, self.config.seed, trial)
 
     def rewind(self, tick_base: int) -> None:
         self.active, self.in_tick, self.replies = {}, [], {}
@@ -93,7 +95,7 @@ class EnvServer(Participant):
         self.tick_no += 1
         self.replies = {}
         self.deadline = time.monotonic() + self.timeout
-        objects = self.codec.encode
+        objects = self.codec.wire
         entries = [
             [env.trial, env.episode, env.step, env.evaluation, env.reward, env.done, objects(env.state)]
             for env in self.in_tick

@@ -7,7 +7,6 @@ from collections.abc import Hashable, Mapping, Sequence
 from moomdp.algorithms import make_learner
 from moomdp.codec import StateCodec
 from moomdp.config import RunConfig
-from moomdp.formalism import abstract_state
 from moomdp.goldmine import Goldmine
 from moomdp.protocol import NO_ACTION, RUNNING, TERMINAL
 from moomdp.seeding import generator
@@ -26,7 +25,8 @@ class LearningAgent:
     def __init__(self, config: RunConfig, agent_id: str, trial: int, codec: StateCodec) -> None:
         self.role = config.roles[config.agent_ids.index(agent_id)]
         self.index = self.role.view
-        self.abstracted = self.role.abstracted
+        self.sort_miners = "miner" in self.role.abstracted
+        self.sort_gold = "gold" in self.role.abstracted
         self.pack = codec.pack
         rng = generator(config.seed, trial, agent_id)
         spec = config.spec
@@ -56,8 +56,16 @@ class LearningAgent:
         return StateCodec.of(Goldmine(config.spec))
 
     def key(self, state: Mapping[str, Sequence[int]]) -> int:
-        """κ(s, z) of a state in object codes, packed into one int."""
-        return self.pack(abstract_state(state, "miner", self.index, KEY_CLASSES, self.abstracted))
+        """κ(s, z) of a state in object codes, packed into one int: ``abstract_state``
+        over ``KEY_CLASSES``, unrolled for Goldmine's two classes (it runs for every
+        agent on every step; ``tests/test_kappa.py`` checks the two agree)."""
+        miners, i = state["miner"], self.index
+        others = miners[:i] + miners[i + 1 :]
+        gold = state["gold"]
+        key = [miners[i]]
+        key += sorted(others) if self.sort_miners else others
+        key += sorted(gold) if self.sort_gold else gold
+        return self.pack(key)
 
     def observe(
         self,

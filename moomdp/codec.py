@@ -40,13 +40,19 @@ class StateCodec:
         """The codec of ``domain``'s dynamic objects, which is what a state message carries."""
         return cls(domain.dynamic_classes, domain.object_counts)
 
+    def code(self, state: Mapping[str, Sequence[Sequence[int]]]) -> dict[str, list[int]]:
+        """A concrete state (attribute values per object) as codes."""
+        return {name: [codes[tuple(o)] for o in state[name]] for name, codes in self.codes.items()}
+
+    def wire(self, codes: Mapping[str, list[int]]) -> dict[str, bytes]:
+        """Codes (a list per class) as they go on the wire."""
+        return {
+            name: _wide_bytes(codes[name]) if wide else bytes(codes[name]) for name, wide in self.wide.items()
+        }
+
     def encode(self, state: Mapping[str, Sequence[Sequence[int]]]) -> dict[str, bytes]:
         """A concrete state (attribute values per object) as it goes on the wire."""
-        out = {}
-        for name, codes in self.codes.items():
-            data = [codes[tuple(o)] for o in state[name]]
-            out[name] = _wide_bytes(data) if self.wide[name] else bytes(data)
-        return out
+        return self.wire(self.code(state))
 
     def decode(self, objects: object) -> dict[str, Sequence[int]]:
         """Received objects to codes in id order, each one checked.

@@ -1,10 +1,13 @@
-"""One trial's environment: its base state, its generator and the episode in progress."""
+"""One trial's environment: its base state, its generator and the episode in progress,
+its state kept as the object codes it goes on the wire as."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
+from moomdp.codec import StateCodec
 from moomdp.goldmine import Goldmine
+from moomdp.goldmine_codes import CodedGoldmine
 from moomdp.protocol import RUNNING, TERMINAL, TRUNCATED
 from moomdp.seeding import generator
 
@@ -16,15 +19,19 @@ class TrialEnvironment:
     permutation per episode, so the states depend only on the episode sequence.
     """
 
-    def __init__(self, domain: Goldmine, seed: int, trial: int) -> None:
+    def __init__(
+        self, domain: Goldmine, codec: StateCodec, dynamics: CodedGoldmine, seed: int, trial: int
+    ) -> None:
         self.domain = domain
+        self.dynamics = dynamics
+        self.gamma = domain.spec.gamma
         self.trial = trial
         self.rng = generator(seed, trial, "env")
-        self.base = domain.base_state(self.rng)
+        self.base = codec.code(domain.base_state(self.rng))
         self.episode = -1
         self.evaluation = False
         self.cap = 0
-        self.state = {name: [list(o) for o in objs] for name, objs in self.base.items()}
+        self.state = {name: list(codes) for name, codes in self.base.items()}
         self.step = 0
         self.reward = 0.0
         self.ret = 0.0
@@ -50,14 +57,15 @@ class TrialEnvironment:
         self.reward = self.ret = self.discounted = 0.0
         self.done = RUNNING
 
-    def act(self, joint_action: Sequence[int]) -> None:
-        """Apply one joint action (in agent order)."""
-        reward, _ = self.domain.step(self.state, joint_action)
-        self.discounted += self.domain.spec.gamma**self.step * reward
+    def act(self, joint_action: Sequence[int | None]) -> None:
+        """Apply one joint action (in agent order; None: the miner does not act)."""
+        state = self.state
+        reward = self.dynamics.step(state["miner"], state["gold"], joint_action)
+        self.discounted += self.gamma**self.step * reward
         self.ret += reward
         self.reward = reward
         self.step += 1
-        if self.domain.terminal(self.state):
+        if self.dynamics.terminal(state["gold"]):
             self.done = TERMINAL
         elif self.cap and self.step >= self.cap:
             self.done = TRUNCATED

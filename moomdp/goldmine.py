@@ -39,11 +39,14 @@ from __future__ import annotations
 
 import random
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from itertools import combinations
+from typing import TypeVar
 
 from moomdp.formalism import MOOMDP, Attribute, ObjectClass, Rule, State
+
+T = TypeVar("T")
 
 NORTH, SOUTH, EAST, WEST, GET_GOLD, NOOP = range(6)
 ACTION_NAMES = ("north", "south", "east", "west", "get_gold", "noop")
@@ -170,8 +173,11 @@ class Goldmine(MOOMDP):
         if n_gold == 0:
             return 0.0
         cells = [tuple(m) for m in next_state["miner"]]
-        n_pairs = sum(a == b for a, b in combinations(cells, 2))
-        return 100.0 * n_gold * self.spec.gamma ** (2 * n_pairs + 1.5 * events["wall"])
+        return self.reward_value(n_gold, sum(a == b for a, b in combinations(cells, 2)), events["wall"])
+
+    def reward_value(self, n_gold: int, n_pairs: int, n_wall: int) -> float:
+        """Eq. 10 from its three counts."""
+        return 100.0 * n_gold * self.spec.gamma ** (2 * n_pairs + 1.5 * n_wall)
 
     @property
     def object_counts(self) -> dict[str, int]:
@@ -196,11 +202,12 @@ class Goldmine(MOOMDP):
         }
 
     @staticmethod
-    def episode_start(base: State, rng: random.Random) -> State:
-        """The base state with positions permuted within each class (Sattolo)."""
+    def episode_start(base: Mapping[str, Sequence[T]], rng: random.Random) -> dict[str, list[T]]:
+        """The base state with positions permuted within each class (Sattolo); the
+        objects themselves (codes, or attribute lists) are not copied."""
         start = {}
         for name in ("miner", "gold"):
-            objs = [list(o) for o in base[name]]
+            objs = list(base[name])
             for i in range(len(objs) - 1, 0, -1):
                 j = rng.randrange(i)
                 objs[i], objs[j] = objs[j], objs[i]

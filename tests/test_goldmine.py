@@ -150,3 +150,39 @@ def test_episode_start_is_a_cyclic_permutation_within_each_class(paper):
 def test_wall_outside_the_grid_is_refused():
     with pytest.raises(ValueError, match="not on the 5x5 grid"):
         Goldmine(GoldmineSpec(inner_walls=((5, 1, "N"),)))
+
+
+@pytest.mark.parametrize(
+    ("preset", "miners", "grid", "n_gold"),
+    [("paper", 3, 5, 6), ("bracis2016", 3, 5, 2), ("paper", 6, 10, 24)],
+)
+def test_the_coded_step_is_the_rules_transition_by_transition(preset, miners, grid, n_gold):
+    """Random crowded states (miners and gold on a few cells, so pairs, shared pieces
+    and walls all occur) and random joint actions, some miners not acting."""
+    import random
+
+    from moomdp.codec import StateCodec
+    from moomdp.goldmine_codes import CodedGoldmine
+
+    spec = GoldmineSpec.preset(preset)
+    domain = Goldmine(
+        GoldmineSpec(**{**spec.__dict__, "width": grid, "height": grid, "miners": miners, "gold": n_gold})
+    )
+    codec = StateCodec.of(domain)
+    coded = CodedGoldmine(domain, codec)
+    rng = random.Random(4)
+    rewarded = ended = 0
+    for _ in range(3000):
+        cells = [(rng.randrange(2), rng.randrange(grid)) for _ in range(3)]
+        left = rng.choice((0.1, 0.9))  # the share of gold not yet collected
+        gold = [rng.choice(cells) if rng.random() < left else (-1, -1) for _ in range(n_gold)]
+        s = state([rng.choice(cells) for _ in range(miners)], gold)
+        joint = [None if rng.random() < 0.1 else rng.randrange(domain.spec.n_actions) for _ in range(miners)]
+        codes = codec.code(s)
+        reward = coded.step(codes["miner"], codes["gold"], joint)
+        expected, _ = domain.step(s, joint)
+        assert codes == codec.code(s) and reward == expected
+        assert coded.terminal(codes["gold"]) == domain.is_terminal(s)
+        rewarded += reward > 0
+        ended += domain.is_terminal(s)
+    assert rewarded > 100 and 0 < ended < 3000

@@ -2,7 +2,7 @@
 
 import pytest
 
-from moomdp.agent import LearningAgent
+from moomdp.agent import KEY_CLASSES, LearningAgent
 from moomdp.config import RunConfig
 from moomdp.formalism import abstract_state
 from moomdp.protocol import ProtocolError
@@ -48,6 +48,24 @@ def test_kappa_of_the_formalism():
     assert abstracted == ((1, 2), (0, 0), (3, 3), (-1, -1), (0, 3), (1, 1), (2, 0), (2, 0), (4, 4))
     full = abstract_state(S, "miner", 1, ("miner", "gold"), frozenset())
     assert full == ((1, 2), (0, 0), (3, 3), *S["gold"])
+
+
+@pytest.mark.parametrize("algorithm", ["dooq", "dql", "saql"])
+def test_the_agents_key_is_the_formalisms_kappa_packed(algorithm):
+    import random
+
+    config = RunConfig(algorithm=algorithm)
+    codec = LearningAgent.codec(config)
+    rng = random.Random(2)
+    for role in config.roles:
+        agent = LearningAgent(config, role.id, 0, codec)
+        for _ in range(300):
+            s = {
+                "miner": bytes(rng.randrange(25) for _ in range(3)),
+                "gold": bytes(rng.randrange(36) for _ in range(6)),
+            }
+            kappa = abstract_state(s, "miner", role.view, KEY_CLASSES, role.abstracted)
+            assert agent.key(s) == codec.pack(kappa)
 
 
 def test_distinct_abstract_states_get_distinct_keys():
