@@ -2,11 +2,12 @@
 
 The env server keeps each trial's state as the object codes it sends
 (:mod:`moomdp.codec`) and steps it with table lookups instead of running the rule
-engine over attribute lists. Nothing here restates a rule: each miner's move and
-wall hit come from running the domain's own rules once per (cell, action) at
-construction; collection takes the lowest-id piece on the miner's cell and the
-reward is ``Goldmine.reward_value`` (Eq. 10). ``tests/test_goldmine.py`` checks the
-result against the rules on random states, transition by transition.
+engine over attribute lists. Moves and wall hits are not restated: they come from
+running the domain's own rules once per (cell, action) at construction. Collection,
+the one rule that involves two classes, is written out here (the lowest-id piece on
+the miner's cell), and the reward is ``Goldmine.reward_value`` (Eq. 10).
+``tests/test_goldmine.py`` checks the result against the rules on random states,
+transition by transition.
 """
 
 from __future__ import annotations

@@ -1,8 +1,14 @@
-"""Table I and Eq. 10 on hand-built states, and the initial-state generator."""
+"""Table I and Eq. 10 on hand-built states, the initial-state generator, and the
+coded transition the env server runs."""
+
+import dataclasses
+import random
 
 import pytest
 
+from moomdp.codec import StateCodec
 from moomdp.goldmine import EAST, GET_GOLD, NOOP, NORTH, SOUTH, WEST, Goldmine, GoldmineSpec
+from moomdp.goldmine_codes import CodedGoldmine
 from moomdp.seeding import generator
 
 G = 0.9
@@ -157,32 +163,26 @@ def test_wall_outside_the_grid_is_refused():
     [("paper", 3, 5, 6), ("bracis2016", 3, 5, 2), ("paper", 6, 10, 24)],
 )
 def test_the_coded_step_is_the_rules_transition_by_transition(preset, miners, grid, n_gold):
-    """Random crowded states (miners and gold on a few cells, so pairs, shared pieces
-    and walls all occur) and random joint actions, some miners not acting."""
-    import random
-
-    from moomdp.codec import StateCodec
-    from moomdp.goldmine_codes import CodedGoldmine
-
+    """Random crowded states (miners and gold on three cells anywhere, so pairs, shared
+    pieces and every wall occur) and random joint actions, some miners not acting."""
     spec = GoldmineSpec.preset(preset)
-    domain = Goldmine(
-        GoldmineSpec(**{**spec.__dict__, "width": grid, "height": grid, "miners": miners, "gold": n_gold})
-    )
+    domain = Goldmine(dataclasses.replace(spec, width=grid, height=grid, miners=miners, gold=n_gold))
     codec = StateCodec.of(domain)
     coded = CodedGoldmine(domain, codec)
     rng = random.Random(4)
-    rewarded = ended = 0
+    rewarded = ended = hits = 0
     for _ in range(3000):
-        cells = [(rng.randrange(2), rng.randrange(grid)) for _ in range(3)]
+        cells = [(rng.randrange(grid), rng.randrange(grid)) for _ in range(3)]
         left = rng.choice((0.1, 0.9))  # the share of gold not yet collected
         gold = [rng.choice(cells) if rng.random() < left else (-1, -1) for _ in range(n_gold)]
         s = state([rng.choice(cells) for _ in range(miners)], gold)
         joint = [None if rng.random() < 0.1 else rng.randrange(domain.spec.n_actions) for _ in range(miners)]
         codes = codec.code(s)
         reward = coded.step(codes["miner"], codes["gold"], joint)
-        expected, _ = domain.step(s, joint)
+        expected, events = domain.step(s, joint)
         assert codes == codec.code(s) and reward == expected
         assert coded.terminal(codes["gold"]) == domain.is_terminal(s)
         rewarded += reward > 0
+        hits += events["wall"] > 0
         ended += domain.is_terminal(s)
-    assert rewarded > 100 and 0 < ended < 3000
+    assert rewarded > 100 and 0 < ended < 3000 and hits > 300

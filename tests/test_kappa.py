@@ -1,5 +1,7 @@
 """κ(s, z): what DOO-Q and DQL agents see of a concrete state."""
 
+import random
+
 import pytest
 
 from moomdp.agent import KEY_CLASSES, LearningAgent
@@ -52,8 +54,6 @@ def test_kappa_of_the_formalism():
 
 @pytest.mark.parametrize("algorithm", ["dooq", "dql", "saql"])
 def test_the_agents_key_is_the_formalisms_kappa_packed(algorithm):
-    import random
-
     config = RunConfig(algorithm=algorithm)
     codec = LearningAgent.codec(config)
     rng = random.Random(2)
