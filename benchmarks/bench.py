@@ -33,7 +33,7 @@ from moomdp.codec import StateCodec
 from moomdp.config import RunConfig
 from moomdp.goldmine import Goldmine
 from moomdp.launch import free_port, run_loopback, run_processes, wait_for_port
-from moomdp.protocol import encode
+from moomdp.protocol import STATE_COLUMNS, column_bytes, encode
 
 PING, PONG = "bench/ping", "bench/pong"
 
@@ -42,7 +42,10 @@ def step_message_size() -> int:
     domain = Goldmine(RunConfig().spec)
     codec = StateCodec.of(domain)
     objects = codec.encode({"miner": [(2, 3)] * 3, "gold": [(4, 4)] * 6})
-    return len(encode("state", "goldmine", tick=123456, trials=[[0, 1234, 56, False, 81.0, 0, objects]]))
+    entry = column_bytes(
+        STATE_COLUMNS, trial=[0], episode=[1234], step=[56], evaluation=[0], reward=[81.0], done=[0]
+    )
+    return len(encode("state", "goldmine", tick=123456, objects=objects, **entry))
 
 
 def pong(endpoint: str) -> None:
@@ -164,7 +167,7 @@ def loopback_with_memory(config: RunConfig) -> tuple[dict, int]:
     def measuring_release(self, trials):
         if self.ident == "miner-0":
             for t in trials:
-                held[t] = self.trials[t].learner.memory_bytes()
+                held[t] = self.agent.table.memory_bytes(self.trials[t].slot)
         release(self, trials)
 
     AgentNode.release = measuring_release

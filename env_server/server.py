@@ -15,17 +15,42 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import numpy as np
+
 from moomdp.bus import Bus
 from moomdp.codec import StateCodec
 from moomdp.component import Participant, RunError
 from moomdp.config import RunConfig
-from moomdp.episode import TrialEnvironment
+from moomdp.episode import ACTION_FAULTS, Environments, action_fault, joint_actions
 from moomdp.goldmine import Goldmine
-from moomdp.goldmine_codes import CodedGoldmine
-from moomdp.protocol import NO_ACTION, RUNNING, ProtocolError, decode, encode, field, int_row
+from moomdp.protocol import (
+    ACTION_COLUMNS,
+    JOINT_COLUMNS,
+    RUNNING,
+    ProtocolError,
+    column_bytes,
+    columns,
+    decode,
+    encode,
+    field,
+    int_row,
+)
 
 HEARTBEAT = 1.0
 """Seconds between the empty result messages that show the server is stepping."""
+
+
+class TrialHandle:
+    """What the server keeps per trial: its slot in :class:`Environments`."""
+
+    def __init__(self, envs: Environments, slot: int) -> None:
+        self.envs, self.slot = envs, slot
+
+    def snapshot(self) -> dict:
+        return self.envs.snapshot(self.slot)
+
+    def restore(self, snap: dict) -> None:
+        self.envs.restore(self.slot, snap)
 
 
 class EnvServer(Participant):
@@ -35,29 +60,41 @@ class EnvServer(Participant):
 
     def __init__(self, bus: Bus, run_id: str, timeout: float = 30.0, state_dir: Path | None = None) -> None:
         super().__init__(bus, run_id, timeout, state_dir)
-        self.active: dict[int, TrialEnvironment] = {}  # an episode in flight or ending
+        self.active: dict[int, int] = {}  # trial -> slot, of an episode in flight or ending
         self.tick_no = 0
-        self.in_tick: list[TrialEnvironment] = []
-        self.replies: dict[str, tuple[bytes, tuple[int, ...]]] = {}  # agent -> (actions, entries)
+        self.in_tick = np.zeros(0, np.int64)  # the slots sent in this tick, in entry order
+        self.replies: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # agent -> (actions, entries)
         self.deadline = 0.0
         self.heartbeat = 0.0
         bus.subscribe(self.keys.episodes, self._on_episodes)
         bus.subscribe(self.keys.actions, self._on_action)
 
     def configure(self, config: RunConfig) -> None:
-        self.domain = Goldmine(config.spec)
-        self.roles = config.roles
+        domain = Goldmine(config.spec)
         self.agents = config.agent_ids
         self.action_range = {r.id: r.n_actions for r in config.roles}
         self.publish_joint = any(r.observes_joint for r in config.roles)
-        self.codec = StateCodec.of(self.domain)
-        self.dynamics = CodedGoldmine(self.domain, self.codec)
+        self.codec = StateCodec.of(domain)
+        self.envs = Environments(domain, self.codec, config.seed, config.first_trial, config.trials)
+        # agent a's action u moves miner agent_miner[a, u] by agent_move[a, u]
+        width = max(r.n_actions for r in config.roles)
+        self.agent_miner = np.zeros((len(config.roles), width), np.int64)
+        self.agent_move = np.zeros((len(config.roles), width), np.int64)
+        for a, role in enumerate(config.roles):
+            for u in range(role.n_actions):
+                self.agent_miner[a, u], self.agent_move[a, u] = role.moves(u)
+        # buffers of a tick: the agents' actions, the joint actions, the entries that ended
+        self.reply_actions = np.zeros((len(config.roles), config.trials), np.uint8)
+        self.joint = np.zeros((config.trials, config.spec.miners), np.int64)
+        self.ended = np.zeros(config.trials, np.int64)
 
-    def new_trial(self, trial: int) -> TrialEnvironment:
-        return TrialEnvironment(self.domain, self.codec, self.dynamics, self.config.seed, trial)
+    def new_trial(self, trial: int) -> TrialHandle:
+        slot = trial - self.config.first_trial
+        self.envs.new_trial(slot)
+        return TrialHandle(self.envs, slot)
 
     def rewind(self, tick_base: int) -> None:
-        self.active, self.in_tick, self.replies = {}, [], {}
+        self.active, self.in_tick, self.replies = {}, np.zeros(0, np.int64), {}
         self.tick_no = tick_base
 
     def _on_episodes(self, key: str, payload: bytes) -> None:
@@ -74,8 +111,10 @@ class EnvServer(Participant):
                     raise ProtocolError("unknown or finished trial")
                 if evaluation not in (0, 1) or cap < 0:
                     raise ProtocolError("bad episode command")
-                env = self.trials.get(trial)
-                if (env.episode if env else -1) + 1 != episode or trial in self.active:
+                last = (
+                    self.trials[trial].envs.episode[self.trials[trial].slot] if trial in self.trials else -1
+                )
+                if last + 1 != episode or trial in self.active:
                     raise ProtocolError("episode out of order")
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
@@ -83,25 +122,22 @@ class EnvServer(Participant):
         for trial, episode, evaluation, cap in commands:
             if trial not in self.trials:
                 self.trials[trial] = self.new_trial(trial)
-            self.trials[trial].start(episode, bool(evaluation), cap)
-            self.active[trial] = self.trials[trial]
-        if not self.in_tick:
+            slot = self.trials[trial].slot
+            self.envs.start(slot, episode, bool(evaluation), cap)
+            self.active[trial] = slot
+        if not len(self.in_tick):
             self._publish_tick()
 
     def _publish_tick(self) -> None:
-        self.in_tick = list(self.active.values())
-        if not self.in_tick:
+        slots = self.in_tick = np.fromiter(self.active.values(), np.int64, len(self.active))
+        if not len(slots):
             return
         self.tick_no += 1
         self.replies = {}
         self.deadline = time.monotonic() + self.timeout
-        objects = self.codec.wire
-        entries = [
-            [env.trial, env.episode, env.step, env.evaluation, env.reward, env.done, objects(env.state)]
-            for env in self.in_tick
-        ]
+        entries, objects = self.envs.entries(slots)
         self.bus.publish(
-            self.keys.state, encode("state", self.keys.run_id, tick=self.tick_no, trials=entries)
+            self.keys.state, encode("state", self.keys.run_id, tick=self.tick_no, objects=objects, **entries)
         )
 
     def _on_action(self, key: str, payload: bytes) -> None:
@@ -112,57 +148,63 @@ class EnvServer(Participant):
             msg = decode(payload, "action", self.keys.run_id)
             if field(msg, "agent", str) != agent:
                 raise ProtocolError("agent differs from its key")
-            if field(msg, "tick", int) != self.tick_no or not self.in_tick:
+            if field(msg, "tick", int) != self.tick_no or not len(self.in_tick):
                 raise ProtocolError("stale tick")
             if agent in self.replies:
                 raise ProtocolError("duplicate")
-            actions, entries = field(msg, "actions", bytes), field(msg, "entries", tuple)
-            if len(actions) != len(self.in_tick) or len(entries) != len(self.in_tick):
+            reply = columns(msg, ACTION_COLUMNS)
+            if len(reply["actions"]) != len(self.in_tick):
                 raise ProtocolError("entries do not match the tick")
-            limit = self.action_range[agent]
-            for env, action, size in zip(self.in_tick, actions, entries):
-                if env.done == RUNNING:
-                    if action >= limit:
-                        raise ProtocolError("action out of range")
-                elif action != NO_ACTION or type(size) is not int:
-                    raise ProtocolError("action for an episode that is over")
+            fault = action_fault(reply["actions"], self.in_tick, self.envs.done, self.action_range[agent])
+            if fault:
+                raise ProtocolError(ACTION_FAULTS[fault])
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
             return
-        self.replies[agent] = (actions, entries)
+        self.replies[agent] = (reply["actions"], reply["entries"])
+        self.reply_actions[self.agents.index(agent), : len(self.in_tick)] = reply["actions"]
         if len(self.replies) == len(self.agents):
             self._advance()
 
     def _advance(self) -> None:
-        results, joints = [], []
+        slots, e = self.in_tick, self.envs
+        n = len(slots)
         replies = [self.replies[a] for a in self.agents]
-        for i, env in enumerate(self.in_tick):
-            if env.done == RUNNING:
-                joint: list[int | None] = [None] * self.config.spec.miners  # None: does not move
-                for role, (actions, _) in zip(self.roles, replies):
-                    miner, move = role.moves(actions[i])
-                    joint[miner] = move
-                if self.publish_joint:
-                    joints.append([env.trial, env.episode, env.step, joint])
-                env.act(joint)
-            else:
-                entries = sum(sizes[i] for _, sizes in replies) / len(replies)
-                results.append([env.trial, env.episode, env.step, env.ret, env.discounted, entries])
-                del self.active[env.trial]
-        if joints:
-            self.bus.publish(
-                self.keys.joint, encode("joint", self.keys.run_id, tick=self.tick_no, trials=joints)
+        joint, ended = self.joint[:n], self.ended[:n]
+        n_ended = joint_actions(
+            self.reply_actions[:, :n], slots, e.done, self.agent_miner, self.agent_move, joint, ended
+        )
+        if self.publish_joint:
+            running = np.flatnonzero(e.done[slots] == RUNNING)
+            if len(running):
+                sent = slots[running]
+                cols = column_bytes(
+                    JOINT_COLUMNS, trial=sent + e.first, episode=e.episode[sent], step=e.step[sent]
+                )
+                u = joint[running].astype(np.uint8).tobytes()
+                self.bus.publish(
+                    self.keys.joint, encode("joint", self.keys.run_id, tick=self.tick_no, joint=u, **cols)
+                )
+        results = []
+        for i in ended[:n_ended].tolist():
+            s = int(slots[i])
+            entries = sum(int(sizes[i]) for _, sizes in replies) / len(replies)
+            trial = s + e.first
+            results.append(
+                [trial, int(e.episode[s]), int(e.step[s]), float(e.ret[s]), float(e.discounted[s]), entries]
             )
+            del self.active[trial]
+        e.act(slots, joint)
         if results:
             self.bus.publish(self.keys.result, encode("result", self.keys.run_id, trials=results))
         self._publish_tick()
 
     def tick(self, now: float) -> None:
         super().tick(now)
-        if self.in_tick and now - self.heartbeat >= HEARTBEAT:
+        if len(self.in_tick) and now - self.heartbeat >= HEARTBEAT:
             self.heartbeat = now
             self.bus.publish(self.keys.result, encode("result", self.keys.run_id, trials=[]))
-        if self.in_tick and now > self.deadline:
+        if len(self.in_tick) and now > self.deadline:
             missing = [a for a in self.agents if a not in self.replies]
             raise RunError(
                 f"env-server: no action from {', '.join(missing)} for tick {self.tick_no} "

@@ -1,96 +1,258 @@
-"""One agent in one trial: κ, its learner and the transition it is waiting to learn from."""
+"""One agent over all the trials its node runs: κ, its learner and the transitions it
+waits to learn from, per trial slot (trial number minus the run's first trial).
+
+A tick's entries go through :func:`observe_entries`, compiled: per entry κ, the
+update of the last transition, and the next action, with each trial's own rows
+(:mod:`moomdp.qtable`) and generator (:mod:`moomdp.mt19937`), so a trial's numbers
+depend on nothing but its own observations.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
-from moomdp.algorithms import make_learner
+import numpy as np
+from numba import njit
+
+from moomdp import dooq, mt19937, qlearning
+from moomdp.algorithms import ALPHA
 from moomdp.codec import StateCodec
 from moomdp.config import RunConfig
 from moomdp.goldmine import Goldmine
 from moomdp.protocol import NO_ACTION, RUNNING, TERMINAL
+from moomdp.qtable import EMPTY, QTable, add, find
 from moomdp.seeding import generator
 
 KEY_CLASSES = ("miner", "gold")
 
+# columns of LearningAgent.track: the last (episode, step) observed, and the (s̃, a)
+# still to learn from (PREV_ROW EMPTY: none)
+EPISODE, STEP, PREV_ROW, PREV_ACTION, SEEN = range(5)
+# what observe_entries returns for a bad entry, as (index + 1) * len(FAULTS) + fault
+FAULTS = (
+    "",
+    "unknown or finished trial",
+    "duplicate trial",
+    "bad state entry",
+    "step out of sequence",
+    "bad miner objects",
+    "bad gold objects",
+)
+N_FAULTS = len(FAULTS)
+DOOQ_RULE, Q_RULE = 0, 1
+
 
 class LearningAgent:
-    """Agent node ``agent_id``'s learner in one trial, following Algorithm 1 step by step.
+    """Agent ``agent_id``'s learners in every trial of ``config``, following
+    Algorithm 1 step by step. A MAQL learner learns from the joint action u_{k-1}
+    instead of its own a_{k-1}."""
 
-    Each :meth:`observe` gets s_k with r_{k-1}: it learns from
-    (s̃_{k-1}, a_{k-1}, r_{k-1}, s̃_k) in learning episodes, then picks a_k. A MAQL
-    learner learns from the joint action u_{k-1} instead of its own a_{k-1}.
-    """
-
-    def __init__(self, config: RunConfig, agent_id: str, trial: int, codec: StateCodec) -> None:
-        self.role = config.roles[config.agent_ids.index(agent_id)]
-        self.index = self.role.view
-        self.sort_miners = "miner" in self.role.abstracted
-        self.sort_gold = "gold" in self.role.abstracted
-        self.pack = codec.pack
-        rng = generator(config.seed, trial, agent_id)
+    def __init__(self, config: RunConfig, agent_id: str) -> None:
+        role = config.roles[config.agent_ids.index(agent_id)]
         spec = config.spec
-        self.learner = make_learner(config.algorithm, self.role, spec, rng, config.gamma, config.epsilon)
-        self.episode = -1
-        self.step = -1
-        self.prev: tuple[Hashable, int] | None = None
-
-    def snapshot(self) -> dict:
-        """Between episodes: the learner and the last episode seen."""
-        return {"learner": self.learner.snapshot(), "episode": self.episode}
-
-    def restore(self, snap: dict) -> None:
-        self.learner.restore(snap["learner"])
-        self.episode, self.step, self.prev = snap["episode"], -1, None
-
-    def expects(self, episode: int, step: int) -> bool:
-        """Whether (episode, step) is the next observation: the step after the last
-        one, or the first step of a later episode."""
-        if step == 0:
-            return episode > self.episode
-        return episode == self.episode and step == self.step + 1
+        codec = self.codec(config)
+        self.agent_id, self.seed, self.first = agent_id, config.seed, config.first_trial
+        slots = config.trials
+        joint = config.algorithm == "maql"
+        table_actions = spec.n_actions**spec.miners if joint else role.n_actions
+        self.table = QTable(spec.miners + spec.gold, table_actions, slots)
+        self.mt, self.pos = mt19937.streams(slots)
+        self.track = np.zeros((slots, 5), np.int64)
+        self.released = np.zeros(slots, np.bool_)
+        self.ints = np.array(
+            [
+                DOOQ_RULE if config.algorithm in ("dooq", "dql") else Q_RULE,
+                role.view,
+                spec.miners,
+                "miner" in role.abstracted,
+                "gold" in role.abstracted,
+                role.n_actions,  # the range of the action it sends
+                spec.n_actions ** (spec.miners - 1 - role.view) if joint else 1,  # its place in u
+                spec.n_actions if joint else 0,  # the radix of a joint action's index
+                *(len(codec.values[name]) for name in KEY_CLASSES),  # the codes of each class
+            ],
+            np.int64,
+        )
+        self.floats = np.array([config.gamma, ALPHA, config.epsilon])
+        self.ticks = 0
+        for slot in range(slots):
+            self.start(slot)
 
     @staticmethod
     def codec(config: RunConfig) -> StateCodec:
         """The codec of the objects an agent of ``config`` receives."""
         return StateCodec.of(Goldmine(config.spec))
 
-    def key(self, state: Mapping[str, Sequence[int]]) -> int:
-        """κ(s, z) of a state in object codes, packed into one int: ``abstract_state``
-        over ``KEY_CLASSES``, unrolled for Goldmine's two classes (it runs for every
-        agent on every step; ``tests/test_kappa.py`` checks the two agree)."""
-        miners, i = state["miner"], self.index
-        others = miners[:i] + miners[i + 1 :]
-        gold = state["gold"]
-        key = [miners[i]]
-        key += sorted(others) if self.sort_miners else others
-        key += sorted(gold) if self.sort_gold else gold
-        return self.pack(key)
+    def start(self, slot: int) -> None:
+        """A fresh trial in ``slot``: empty table, generator (seed, trial, agent)."""
+        self.table.drop(slot)
+        mt19937.load(
+            self.mt, self.pos, slot, generator(self.seed, self.first + slot, self.agent_id).getstate()
+        )
+        self.track[slot] = (-1, -1, EMPTY, 0, 0)
+        self.released[slot] = False
+
+    def release(self, slot: int) -> None:
+        """Forget a finished trial; its entries are refused from now on."""
+        self.table.drop(slot)
+        self.released[slot] = True
 
     def observe(
         self,
-        episode: int,
-        step: int,
-        evaluation: bool,
-        reward: float,
-        done: int,
-        state: Mapping[str, Sequence[int]],
-        joint: tuple[int, ...] | None = None,
-    ) -> int:
-        """Learn from the last transition and return this step's action (or
-        ``NO_ACTION`` once the episode is over). ``joint`` is u_{k-1}, for MAQL."""
-        key = self.key(state)
-        if step == 0:
-            self.prev = None
-        self.episode, self.step = episode, step
-        if self.prev is not None and not evaluation:
-            prev_key, prev_action = self.prev
-            if joint is not None:
-                prev_action = self.learner.joint_index(joint)
-            self.learner.update(prev_key, prev_action, reward, None if done == TERMINAL else key)
-        if done != RUNNING:
-            self.prev = None
-            return NO_ACTION
-        action = self.learner.act(key, explore=not evaluation)
-        self.prev = (key, action)
-        return action
+        trials: np.ndarray,
+        episode: np.ndarray,
+        step: np.ndarray,
+        evaluation: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        miners: np.ndarray,
+        gold: np.ndarray,
+        joint: np.ndarray | None = None,
+    ) -> tuple[str, np.ndarray, np.ndarray]:
+        """Learn from each entry's last transition and pick its action (``NO_ACTION``
+        once the episode is over). ``miners`` and ``gold`` are (n, count) codes,
+        ``joint`` the (n, miners) u_{k-1} for MAQL.
+
+        Returns:
+            ("", actions, the entries' Q-table sizes), or (the fault, ...) with
+            nothing changed when an entry is not the next one of a known trial.
+        """
+        n = len(trials)
+        self.table.reserve(n)
+        self.ticks += 1
+        actions = np.empty(n, np.uint8)
+        sizes = np.empty(n, np.uint32)
+        t = self.table
+        fault = observe_entries(
+            trials, episode, step, evaluation, reward, done, miners, gold,
+            np.zeros((0, 0), np.uint8) if joint is None else joint,
+            self.first, self.ticks, self.released, self.track, self.mt, self.pos,
+            t.keys, t.owner, t.q, t.best, t.policy, t.index, t.used, t.entries,
+            self.ints, self.floats, actions, sizes,
+        )  # fmt: skip
+        return FAULTS[fault % N_FAULTS], actions, sizes
+
+    def key(self, objects: Mapping[str, Sequence[int]]) -> tuple[int, ...]:
+        """κ(s, z) of one state in codes, as the codes its row is stored under."""
+        key = np.empty(self.table.keys.shape[1], np.int32)
+        miners, gold = (np.fromiter(objects[name], np.int64) for name in KEY_CLASSES)
+        kappa(miners, gold, self.ints, key)
+        return tuple(key.tolist())
+
+    def value(self, slot: int, key: tuple[int, ...], action: int) -> float:
+        """Q(s, a) in one trial (0 if never updated), for inspection."""
+        row = self.table.lookup(slot, key)
+        return 0.0 if row == EMPTY else max(0.0, float(self.table.q[row, action]))
+
+    def snapshot(self, slot: int) -> dict[str, Any]:
+        """Between episodes: one trial's table, generator and last episode."""
+        return {
+            "table": self.table.export(slot),
+            "rng": mt19937.state_of(self.mt, self.pos, slot),
+            "episode": int(self.track[slot, EPISODE]),
+        }
+
+    def restore(self, slot: int, snap: dict[str, Any]) -> None:
+        """Inverse of :meth:`snapshot`."""
+        self.start(slot)
+        self.table.load(slot, snap["table"])
+        mt19937.load(self.mt, self.pos, slot, snap["rng"])
+        self.track[slot, EPISODE] = snap["episode"]
+
+
+@njit(cache=True)
+def kappa(miners: np.ndarray, gold: np.ndarray, ints: np.ndarray, key: np.ndarray) -> None:
+    """κ(s, z) into ``key``: the agent's own miner, the others, then the gold; a class
+    abstracted away is a multiset (sorted codes)."""
+    view, m = ints[1], ints[2]
+    key[0] = miners[view]
+    j = 1
+    for i in range(m):
+        if i != view:
+            key[j] = miners[i]
+            j += 1
+    for i in range(len(gold)):
+        key[m + i] = gold[i]
+    if ints[3]:
+        key[1:m].sort()
+    if ints[4]:
+        key[m:].sort()
+
+
+@njit(cache=True)
+def observe_entries(
+    trials, episode, step, evaluation, reward, done, miners, gold, joint,
+    first, tick, released, track, mt, pos,
+    keys, owner, q, best, policy, index, used, entries,
+    ints, floats, actions, sizes,
+):  # fmt: skip
+    """Check every entry, then learn and act on each; see :meth:`LearningAgent.observe`.
+    Returns 0, or the first bad entry as ``(i + 1) * len(FAULTS) + fault``."""
+    n_faults = N_FAULTS
+    slots = len(track)
+    for i in range(len(trials)):
+        s = np.int64(trials[i]) - first
+        if s < 0 or s >= slots or released[s]:
+            return (i + 1) * n_faults + 1
+        if track[s, SEEN] == tick:
+            return (i + 1) * n_faults + 2
+        track[s, SEEN] = tick
+        if evaluation[i] > 1 or done[i] > 2 or not (reward[i] >= 0.0 and reward[i] < np.inf):
+            return (i + 1) * n_faults + 3
+        if step[i] == 0:
+            in_sequence = episode[i] > track[s, EPISODE]
+        else:
+            in_sequence = episode[i] == track[s, EPISODE] and step[i] == track[s, STEP] + 1
+        if not in_sequence:
+            return (i + 1) * n_faults + 4
+        for code in miners[i]:
+            if code >= ints[8]:
+                return (i + 1) * n_faults + 5
+        for code in gold[i]:
+            if code >= ints[9]:
+                return (i + 1) * n_faults + 6
+    rule, n_moves, place, radix = ints[0], ints[5], ints[6], ints[7]
+    gamma, alpha, epsilon = floats[0], floats[1], floats[2]
+    key = np.empty(keys.shape[1], np.int32)
+    for i in range(len(trials)):
+        s = np.int64(trials[i]) - first
+        kappa(miners[i], gold[i], ints, key)
+        learning = evaluation[i] == 0
+        if step[i] == 0:
+            track[s, PREV_ROW] = EMPTY
+        track[s, EPISODE] = episode[i]
+        track[s, STEP] = step[i]
+        prev = track[s, PREV_ROW]
+        if prev != EMPTY and learning:
+            action = track[s, PREV_ACTION]
+            if radix:
+                action = 0
+                for a in joint[i]:
+                    action = action * radix + a
+            following = EMPTY if done[i] == TERMINAL else find(index, keys, owner, s, key)
+            if rule == DOOQ_RULE:
+                target = reward[i]
+                if following != EMPTY:
+                    target += gamma * best[following]
+                entries[s] += dooq.update(q, best, policy, prev, action, target)
+            else:
+                target = reward[i]
+                if done[i] != TERMINAL:
+                    target += gamma * qlearning.max_value(q, following)
+                entries[s] += qlearning.update(q, prev, action, target, alpha)
+        track[s, PREV_ROW] = EMPTY
+        if done[i] != RUNNING:
+            actions[i] = NO_ACTION
+        else:
+            row = add(index, keys, owner, used, s, key) if learning else find(index, keys, owner, s, key)
+            if rule == DOOQ_RULE:
+                action = dooq.act(policy, row, learning, epsilon, n_moves, mt, pos, s)
+            else:
+                action = qlearning.act(q, row, learning, epsilon, n_moves, place, mt, pos, s)
+            actions[i] = action
+            if learning:
+                track[s, PREV_ROW] = row
+                track[s, PREV_ACTION] = action
+        sizes[i] = entries[s]
+    return 0

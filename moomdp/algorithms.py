@@ -11,15 +11,14 @@ and learns with. Everything else in the runtime is the same for all of them.
 
 from __future__ import annotations
 
-import random
 from dataclasses import dataclass
 
-from moomdp.dooq import DOOQ
 from moomdp.goldmine import GoldmineSpec
-from moomdp.qlearning import JointActionQLearning, QLearning
 
 ALGORITHMS = ("dooq", "dql", "maql", "saql")
 ALPHA = 0.2
+MAX_JOINT_ACTIONS = 3125
+"""MAQL's row holds a value per joint action (q ** miners): 5 actions, up to 5 miners."""
 
 
 @dataclass(frozen=True)
@@ -51,16 +50,3 @@ def roles(algorithm: str, spec: GoldmineSpec) -> tuple[Role, ...]:
         return (Role("saql", tuple(range(m)), q * m, 0, frozenset({"gold"}), False),)
     abstracted = frozenset() if algorithm == "dql" else frozenset({"miner", "gold"})
     return tuple(Role(f"miner-{i}", (i,), q, i, abstracted, algorithm == "maql") for i in range(m))
-
-
-def make_learner(
-    algorithm: str, role: Role, spec: GoldmineSpec, rng: random.Random, gamma: float, epsilon: float
-):
-    """A fresh learner for ``role`` in one trial."""
-    if algorithm in ("dooq", "dql"):
-        return DOOQ(role.n_actions, rng, gamma=gamma, epsilon=epsilon)
-    if algorithm == "maql":
-        return JointActionQLearning(
-            spec.n_actions, spec.miners, role.view, rng, alpha=ALPHA, gamma=gamma, epsilon=epsilon
-        )
-    return QLearning(role.n_actions, rng, alpha=ALPHA, gamma=gamma, epsilon=epsilon)

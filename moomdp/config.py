@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
-from moomdp.algorithms import ALGORITHMS, Role, roles
+from moomdp.algorithms import ALGORITHMS, MAX_JOINT_ACTIONS, Role, roles
 from moomdp.goldmine import PRESETS, GoldmineSpec
 from moomdp.protocol import NO_ACTION
 
@@ -85,6 +85,11 @@ class RunConfig:
         for ok, message in checks:
             if not ok:
                 raise ConfigError(message)
+        if self.algorithm == "maql" and self.spec.n_actions**self.miners > MAX_JOINT_ACTIONS:
+            raise ConfigError(
+                f"maql on {self.miners} miners has {self.spec.n_actions**self.miners:,} joint actions "
+                f"per state; at most {MAX_JOINT_ACTIONS:,}"
+            )
         if max(r.n_actions for r in self.roles) >= NO_ACTION:
             raise ConfigError(f"{self.algorithm} on {self.miners} miners has too many actions for one byte")
 

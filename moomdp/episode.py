@@ -1,71 +1,171 @@
-"""One trial's environment: its base state, its generator and the episode in progress,
-its state kept as the object codes it goes on the wire as."""
+"""The environments of every trial the env server runs: each trial's base state, its
+generator and the episode in progress, kept in arrays of object codes (the state as
+it goes on the wire) so one compiled call steps all the trials of a tick."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import random
 
+import numpy as np
+from numba import njit
+
+from moomdp import goldmine_codes
 from moomdp.codec import StateCodec
 from moomdp.goldmine import Goldmine
-from moomdp.goldmine_codes import CodedGoldmine
-from moomdp.protocol import RUNNING, TERMINAL, TRUNCATED
+from moomdp.goldmine_codes import DOES_NOT_ACT, CodedGoldmine
+from moomdp.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
 from moomdp.seeding import generator
 
 
-class TrialEnvironment:
-    """Runs the episodes of trial ``trial`` in the order the orchestrator asks for them.
+class Environments:
+    """The trials ``first, first + 1, ...`` of a run, one slot each.
 
-    The generator ``(seed, trial, "env")`` draws the base state first, then one
+    A trial's generator ``(seed, trial, "env")`` draws the base state first, then one
     permutation per episode, so the states depend only on the episode sequence.
     """
 
-    def __init__(
-        self, domain: Goldmine, codec: StateCodec, dynamics: CodedGoldmine, seed: int, trial: int
-    ) -> None:
-        self.domain = domain
-        self.dynamics = dynamics
+    def __init__(self, domain: Goldmine, codec: StateCodec, seed: int, first: int, slots: int) -> None:
+        self.domain, self.codec, self.seed, self.first = domain, codec, seed, first
+        self.dynamics = CodedGoldmine(domain, codec)
         self.gamma = domain.spec.gamma
-        self.trial = trial
-        self.rng = generator(seed, trial, "env")
-        self.base = codec.code(domain.base_state(self.rng))
-        self.episode = -1
-        self.evaluation = False
-        self.cap = 0
-        self.state = {name: list(codes) for name, codes in self.base.items()}
-        self.step = 0
-        self.reward = 0.0
-        self.ret = 0.0
-        self.discounted = 0.0
-        self.done = TERMINAL
+        self.rngs: list[random.Random | None] = [None] * slots
+        self.base: list[dict[str, list[int]] | None] = [None] * slots
+        self.miners = np.zeros((slots, domain.spec.miners), codec.dtype["miner"])  # as on the wire
+        self.gold = np.zeros((slots, domain.spec.gold), codec.dtype["gold"])
+        self.episode = np.full(slots, -1, np.int64)
+        self.step = np.zeros(slots, np.int64)
+        self.cap = np.zeros(slots, np.int64)
+        self.done = np.full(slots, TERMINAL, np.int64)
+        self.evaluation = np.zeros(slots, np.bool_)
+        self.reward = np.zeros(slots)
+        self.ret = np.zeros(slots)
+        self.discounted = np.zeros(slots)
+        # a tick's entries as they go on the wire: (trial, episode, step), (evaluation, done)
+        self.out_u4 = np.zeros((3, slots), np.uint32)
+        self.out_u1 = np.zeros((2, slots), np.uint8)
+        self.out_reward = np.zeros(slots)
+        self.out_miners, self.out_gold = np.zeros_like(self.miners), np.zeros_like(self.gold)
 
-    def snapshot(self) -> dict:
+    def new_trial(self, slot: int) -> None:
+        """Draw trial ``slot``'s base state from its fresh generator."""
+        rng = self.rngs[slot] = generator(self.seed, self.first + slot, "env")
+        self.base[slot] = self.codec.code(self.domain.base_state(rng))
+        self.episode[slot], self.done[slot] = -1, TERMINAL
+
+    def start(self, slot: int, episode: int, evaluation: bool, cap: int) -> None:
+        """Begin episode ``episode`` of trial ``slot`` (cap 0: no step cap)."""
+        if episode != self.episode[slot] + 1 or self.done[slot] == RUNNING:
+            raise ValueError(
+                f"trial {self.first + slot}: episode {episode} does not follow {self.episode[slot]}"
+            )
+        state = self.domain.episode_start(self.base[slot], self.rngs[slot])
+        self.miners[slot], self.gold[slot] = state["miner"], state["gold"]
+        self.episode[slot], self.evaluation[slot], self.cap[slot] = episode, evaluation, cap
+        self.step[slot] = 0
+        self.reward[slot] = self.ret[slot] = self.discounted[slot] = 0.0
+        self.done[slot] = RUNNING
+
+    def snapshot(self, slot: int) -> dict:
         """Between episodes: which one was last, and the generator."""
-        return {"episode": self.episode, "rng": self.rng.getstate()}
+        return {"episode": int(self.episode[slot]), "rng": self.rngs[slot].getstate()}
 
-    def restore(self, snap: dict) -> None:
-        self.episode = snap["episode"]
-        self.rng.setstate(snap["rng"])
-        self.done = TERMINAL
+    def restore(self, slot: int, snap: dict) -> None:
+        self.new_trial(slot)
+        self.rngs[slot].setstate(snap["rng"])
+        self.episode[slot] = snap["episode"]
 
-    def start(self, episode: int, evaluation: bool, cap: int) -> None:
-        """Begin episode ``episode`` (0 means no step cap)."""
-        if episode != self.episode + 1 or self.done == RUNNING:
-            raise ValueError(f"trial {self.trial}: episode {episode} does not follow {self.episode}")
-        self.episode, self.evaluation, self.cap = episode, evaluation, cap
-        self.state = self.domain.episode_start(self.base, self.rng)
-        self.step = 0
-        self.reward = self.ret = self.discounted = 0.0
-        self.done = RUNNING
+    def entries(self, slots: np.ndarray) -> tuple[dict[str, bytes], dict[str, bytes]]:
+        """The state message's columns and objects for the trials ``slots``, in order."""
+        n = len(slots)
+        gather(
+            slots, self.first, self.episode, self.step, self.evaluation, self.done, self.reward, self.miners,
+            self.gold, self.out_u4, self.out_u1, self.out_reward, self.out_miners, self.out_gold,
+        )  # fmt: skip
+        u4, u1 = self.out_u4[:, :n], self.out_u1[:, :n]
+        columns = {
+            "trial": u4[0].tobytes(),
+            "episode": u4[1].tobytes(),
+            "step": u4[2].tobytes(),
+            "evaluation": u1[0].tobytes(),
+            "reward": self.out_reward[:n].tobytes(),
+            "done": u1[1].tobytes(),
+        }
+        return columns, {"miner": self.out_miners[:n].tobytes(), "gold": self.out_gold[:n].tobytes()}
 
-    def act(self, joint_action: Sequence[int | None]) -> None:
-        """Apply one joint action (in agent order; None: the miner does not act)."""
-        state = self.state
-        reward = self.dynamics.step(state["miner"], state["gold"], joint_action)
-        self.discounted += self.gamma**self.step * reward
-        self.ret += reward
-        self.reward = reward
-        self.step += 1
-        if self.dynamics.terminal(state["gold"]):
-            self.done = TERMINAL
-        elif self.cap and self.step >= self.cap:
-            self.done = TRUNCATED
+    def act(self, slots: np.ndarray, joint: np.ndarray) -> None:
+        """Apply joint action ``joint[i]`` (a move per miner, or ``DOES_NOT_ACT``) in
+        each trial ``slots[i]`` whose episode is running."""
+        d = self.dynamics
+        act_all(
+            slots, joint, self.miners, self.gold, d.next_cell, d.hits, d.gold_here, d.collected, d.rewards,
+            self.gamma, self.step, self.cap, self.done, self.reward, self.ret, self.discounted,
+        )  # fmt: skip
+
+
+@njit(cache=True)
+def gather(
+    slots, first, episode, step, evaluation, done, reward, miners, gold,
+    out_u4, out_u1, out_reward, out_miners, out_gold,
+):  # fmt: skip
+    for i in range(len(slots)):
+        s = slots[i]
+        out_u4[0, i], out_u4[1, i], out_u4[2, i] = s + first, episode[s], step[s]
+        out_u1[0, i], out_u1[1, i] = evaluation[s], done[s]
+        out_reward[i] = reward[s]
+        out_miners[i] = miners[s]
+        out_gold[i] = gold[s]
+
+
+@njit(cache=True)
+def joint_actions(replies, slots, done, agent_miner, agent_move, joint, ended) -> int:  # fmt: skip
+    """Each running entry's joint action from the agents' action bytes ``replies``
+    (agent, entry): agent ``a``'s action ``u`` moves miner ``agent_miner[a, u]`` by
+    ``agent_move[a, u]``; the others do not act. The entries whose episode is over
+    go to ``ended``, in order; returns how many."""
+    n_ended = 0
+    for i in range(len(slots)):
+        joint[i, :] = DOES_NOT_ACT
+        if done[slots[i]] == RUNNING:
+            for a in range(len(replies)):
+                u = replies[a, i]
+                joint[i, agent_miner[a, u]] = agent_move[a, u]
+        else:
+            ended[n_ended] = i
+            n_ended += 1
+    return n_ended
+
+
+ACTION_FAULTS = ("", "action out of range", "action for an episode that is over")
+
+
+@njit(cache=True)
+def action_fault(actions, slots, done, limit) -> int:  # fmt: skip
+    """0 if one agent's ``actions`` are in range for the running entries and
+    ``NO_ACTION`` for the ones whose episode is over, else the ``ACTION_FAULTS`` index."""
+    for i in range(len(slots)):
+        if done[slots[i]] == RUNNING:
+            if actions[i] >= limit:
+                return 1
+        elif actions[i] != NO_ACTION:
+            return 2
+    return 0
+
+
+@njit(cache=True)
+def act_all(
+    slots, joint, miners, gold, next_cell, hits, gold_here, collected, rewards,
+    gamma, step, cap, done, reward, ret, discounted,
+):  # fmt: skip
+    for i in range(len(slots)):
+        s = slots[i]
+        if done[s] != RUNNING:
+            continue
+        r = goldmine_codes.step(miners[s], gold[s], joint[i], next_cell, hits, gold_here, collected, rewards)
+        discounted[s] += gamma ** np.float64(step[s]) * r
+        ret[s] += r
+        reward[s] = r
+        step[s] += 1
+        if goldmine_codes.terminal(gold[s], collected):
+            done[s] = TERMINAL
+        elif cap[s] and step[s] >= cap[s]:
+            done[s] = TRUNCATED

@@ -1,64 +1,93 @@
 """The Goldmine transition on coded states, compiled from the domain's rules.
 
-The env server keeps each trial's state as the object codes it sends
-(:mod:`moomdp.codec`) and steps it with table lookups instead of running the rule
-engine over attribute lists. Moves and wall hits are not restated: they come from
-running the domain's own rules once per (cell, action) at construction. Collection,
-the one rule that involves two classes, is written out here (the lowest-id piece on
-the miner's cell), and the reward is ``Goldmine.reward_value`` (Eq. 10).
-``tests/test_goldmine.py`` checks the result against the rules on random states,
-transition by transition.
+The env server keeps every trial's state as the object codes it sends
+(:mod:`moomdp.codec`) and steps all the trials of a tick in one compiled call of
+table lookups instead of running the rule engine over attribute lists. Moves and
+wall hits are not restated: they come from running the domain's own rules once per
+(cell, action) at construction, and the rewards from ``Goldmine.reward_value``
+(Eq. 10) for every count of pieces, shared cells and wall hits. Collection, the one
+rule that involves two classes, is written out here (the lowest-id piece on the
+miner's cell). ``tests/test_goldmine.py`` checks the result against the rules on
+random states, transition by transition.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from itertools import combinations
+import numpy as np
+from numba import njit
 
 from moomdp.codec import StateCodec
 from moomdp.goldmine import GET_GOLD, Goldmine
 
+DOES_NOT_ACT = -1
+"""A miner's entry in a joint action when it does not act this step (SAQL moves one)."""
+
 
 class CodedGoldmine:
-    """Steps a coded Goldmine state: ``miner`` and ``gold``, lists of codes in id order."""
+    """The tables of the coded step: ``miners`` and ``gold``, arrays of codes in id order."""
 
     def __init__(self, domain: Goldmine, codec: StateCodec) -> None:
+        spec = domain.spec
         miner_codes, gold_codes = codec.codes["miner"], codec.codes["gold"]
-        self.next_cell: list[list[int]] = []  # [cell code][action]
-        self.hits: list[list[int]] = []
-        for cell in codec.values["miner"]:
-            moves, hits = [], []
-            for action in range(domain.spec.n_actions):
-                state = {"miner": [list(cell)], "gold": []}
+        cells = codec.values["miner"]
+        self.next_cell = np.zeros((len(cells), spec.n_actions), np.int64)  # [cell code, action]
+        self.hits = np.zeros((len(cells), spec.n_actions), np.int64)
+        for cell, xy in enumerate(cells):
+            for action in range(spec.n_actions):
+                state = {"miner": [list(xy)], "gold": []}
                 _, events = domain.step(state, [action])
-                moves.append(miner_codes[tuple(state["miner"][0])])
-                hits.append(events["wall"])
-            self.next_cell.append(moves)
-            self.hits.append(hits)
-        self.gold_here = [gold_codes[cell] for cell in codec.values["miner"]]
+                self.next_cell[cell, action] = miner_codes[tuple(state["miner"][0])]
+                self.hits[cell, action] = events["wall"]
+        self.gold_here = np.array([gold_codes[xy] for xy in cells], np.int64)
         self.collected = gold_codes[(-1, -1)]
-        self.reward_value = domain.reward_value
+        m = spec.miners
+        self.rewards = np.array(
+            [
+                [[domain.reward_value(n, pairs, walls) for walls in range(m + 1)] for pairs in range(m * m)]
+                for n in range(m + 1)
+            ]
+        )  # [pieces, pairs of miners sharing a cell, wall hits]
 
-    def step(self, miner: list[int], gold: list[int], joint_action: Sequence[int | None]) -> float:
-        """Apply ``joint_action`` (None: the miner does not act) in place, miner after
-        miner in agent order as the rules do; return the reward."""
-        walls = taken = 0
-        for i, action in enumerate(joint_action):
-            if action is None:
-                continue
-            cell = miner[i]
-            if action == GET_GOLD:
-                piece = self.gold_here[cell]
-                if piece in gold:
-                    gold[gold.index(piece)] = self.collected
+    def step(self, miners: np.ndarray, gold: np.ndarray, joint: np.ndarray) -> float:
+        """One transition of one state, in place; return the reward."""
+        return step(
+            miners, gold, joint, self.next_cell, self.hits, self.gold_here, self.collected, self.rewards
+        )
+
+
+@njit(cache=True)
+def step(miners, gold, joint, next_cell, hits, gold_here, collected, rewards) -> float:  # fmt: skip
+    """Apply ``joint`` (a move per miner, or ``DOES_NOT_ACT``) in place, miner after
+    miner in agent order as the rules do; return the reward."""
+    walls = taken = 0
+    for i in range(len(joint)):
+        action = joint[i]
+        if action == DOES_NOT_ACT:
+            continue
+        cell = miners[i]
+        if action == GET_GOLD:
+            piece = gold_here[cell]
+            for j in range(len(gold)):
+                if gold[j] == piece:
+                    gold[j] = collected
                     taken += 1
-            else:
-                walls += self.hits[cell][action]
-                miner[i] = self.next_cell[cell][action]
-        if not taken:
-            return 0.0
-        return self.reward_value(taken, sum(a == b for a, b in combinations(miner, 2)), walls)
+                    break
+        else:
+            walls += hits[cell, action]
+            miners[i] = next_cell[cell, action]
+    if not taken:
+        return 0.0
+    pairs = 0
+    for i in range(len(miners)):
+        for j in range(i + 1, len(miners)):
+            pairs += miners[i] == miners[j]
+    return rewards[taken, pairs, walls]
 
-    def terminal(self, gold: list[int]) -> bool:
-        """Whether every piece is collected."""
-        return all(g == self.collected for g in gold)
+
+@njit(cache=True)
+def terminal(gold: np.ndarray, collected: int) -> bool:
+    """Whether every piece is collected."""
+    for g in gold:
+        if g != collected:
+            return False
+    return True

@@ -4,9 +4,11 @@ Every message is a msgpack map with ``v`` (schema version), ``kind`` and ``run``
 id). A state message carries one entry per trial in flight, each naming its trial,
 episode and step, under a tick number that is never reused; an agent's answer is
 the tick and one action byte per entry, in the entries' order, so a stale or foreign
-message is recognised and one message serves many trials. Objects travel as byte
-strings of codes (:mod:`moomdp.codec`). The README documents every schema for
-clients in other languages.
+message is recognised and one message serves many trials. The entries travel as
+columns: each field is one byte string holding the values of every entry as a
+little-endian array (``STATE_COLUMNS``), and objects as byte strings of codes
+(:mod:`moomdp.codec`), so either end reads a whole tick with a few array operations.
+The README documents every schema for clients in other languages.
 """
 
 from __future__ import annotations
@@ -17,13 +19,23 @@ from dataclasses import dataclass
 from typing import Any
 
 import msgpack
+import numpy as np
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 MAX_PAYLOAD = 4 * 1024 * 1024
 
 # done flags of a state entry
 RUNNING, TERMINAL, TRUNCATED = 0, 1, 2
 NO_ACTION = 255  # the action byte that answers an entry whose episode is over
+
+
+U1, U4, F8 = np.dtype("u1"), np.dtype("<u4"), np.dtype("<f8")
+STATE_COLUMNS = {"trial": U4, "episode": U4, "step": U4, "evaluation": U1, "reward": F8, "done": U1}
+"""The per-entry fields of a state message and their array types."""
+ACTION_COLUMNS = {"actions": U1, "entries": U4}
+"""... of an action message: the action, and the agent's stored Q-values in that trial."""
+JOINT_COLUMNS = {"trial": U4, "episode": U4, "step": U4}
+"""... of a joint message, which also has ``joint``: the miners' actions, entry after entry."""
 
 
 class ProtocolError(ValueError):
@@ -129,6 +141,28 @@ def field(msg: dict[str, Any], name: str, typ: type | tuple[type, ...]) -> Any:
     if not isinstance(value, typ) or (isinstance(value, bool) and typ is not bool):
         raise ProtocolError(f"bad field {name}")
     return value
+
+
+def columns(msg: dict[str, Any], types: dict[str, np.dtype]) -> dict[str, np.ndarray]:
+    """The column fields ``types`` of ``msg`` as arrays, all of one length.
+
+    Raises:
+        ProtocolError: a column is missing, not bytes, or of another length.
+    """
+    out, n = {}, None
+    for name, dtype in types.items():
+        data = msg.get(name)
+        size = dtype.itemsize
+        if type(data) is not bytes or len(data) % size or (n is not None and len(data) // size != n):
+            raise ProtocolError(f"bad field {name}")
+        out[name] = np.frombuffer(data, dtype)
+        n = len(out[name])
+    return out
+
+
+def column_bytes(types: dict[str, np.dtype], **arrays: Any) -> dict[str, bytes]:
+    """``arrays`` as the byte strings of their ``types``, for :func:`encode`."""
+    return {name: np.asarray(arrays[name]).astype(types[name], copy=False).tobytes() for name in types}
 
 
 def int_row(row: Any, length: int, what: str) -> tuple[int, ...]:

@@ -12,11 +12,13 @@ import sys
 import time
 from collections.abc import Callable
 
+import numpy as np
+
 from moomdp.bus import Bus
 from moomdp.codec import StateCodec
 from moomdp.config import ConfigError, RunConfig
 from moomdp.goldmine import Goldmine
-from moomdp.protocol import Keys, ProtocolError, decode
+from moomdp.protocol import STATE_COLUMNS, Keys, ProtocolError, columns, decode
 
 FRAME = 0.1
 
@@ -36,13 +38,19 @@ def watch(open_bus: Callable[[], Bus], run_id: str, trial: int, out=sys.stdout) 
         view["codec"] = StateCodec.of(domain)
 
     def on_state(key: str, payload: bytes) -> None:
+        codec = view.get("codec")
+        if codec is None:
+            return
         try:
             msg = decode(payload, "state", run_id)
+            e = columns(msg, STATE_COLUMNS)
+            objects = codec.decode(msg.get("objects"), len(e["trial"]))
         except ProtocolError:
             return
-        for entry in msg.get("trials", ()):
-            if isinstance(entry, tuple) and entry[:1] == (trial,):
-                view["entry"], view["tick"] = entry, msg.get("tick")
+        for i in np.flatnonzero(e["trial"] == trial)[:1].tolist():
+            fields = (e[name][i].item() for name in ("episode", "step", "evaluation", "reward", "done"))
+            one = codec.pack({name: codes[i : i + 1] for name, codes in objects.items()})
+            view["entry"], view["tick"] = (trial, *fields, one), msg.get("tick")
 
     def on_result(key: str, payload: bytes) -> None:
         try:
@@ -87,7 +95,8 @@ def frame(view: dict, run_id: str, trial: int) -> list[str]:
         return lines + ["waiting for the run..."]
     _, episode, step, evaluation, reward, done, objects = entry
     try:
-        state = view["codec"].attributes(view["codec"].decode(objects))
+        codes = view["codec"].decode(objects, 1)
+        state = view["codec"].attributes({name: row[0] for name, row in codes.items()})
     except ProtocolError:
         return lines + ["(a state message with malformed objects)"]
     kind = "greedy evaluation" if evaluation else "learning"

@@ -6,51 +6,60 @@ import random
 
 import pytest
 import zenoh
+from learners import observe, rows, stream
 from test_loopback import RecordingBus
 
 from agent_node.node import AgentNode
 from env_server.server import EnvServer
+from moomdp import qlearning
 from moomdp.agent import LearningAgent
 from moomdp.component import serve
 from moomdp.config import RunConfig
 from moomdp.goldmine import EAST, Goldmine
-from moomdp.protocol import TERMINAL, decode
-from moomdp.qlearning import JointActionQLearning, QLearning
+from moomdp.protocol import RUNNING, STATE_COLUMNS, TERMINAL, columns, decode
 from orchestrator.orchestrator import Orchestrator
 
 
 def test_q_learning_hand_computed_sequence():
-    q = QLearning(3, random.Random(0), alpha=0.2, gamma=0.9)
-    q.update("s1", 0, 10.0, None)
-    assert q.value("s1", 0) == 2.0
-    q.update("s1", 0, 10.0, None)
-    assert q.value("s1", 0) == pytest.approx(3.6)
-    q.update("s0", 1, 0.0, "s1")  # 0.2 * (0 + 0.9 * 3.6)
-    assert q.value("s0", 1) == pytest.approx(0.648)
-    q.update("s0", 1, 5.0, "s1")  # 0.648 + 0.2 * (5 + 3.24 - 0.648)
-    assert q.value("s0", 1) == pytest.approx(2.1664)
-    assert q.entries == 2 and q.greedy("s0") == 1
+    q, _, _ = rows(2, 3)
+    s0, s1 = 0, 1
+    entries = 0
+
+    def update(row, action, reward, following):
+        nonlocal entries
+        target = reward if following is None else reward + 0.9 * qlearning.max_value(q, following)
+        entries += qlearning.update(q, row, action, target, 0.2)
+
+    update(s1, 0, 10.0, None)
+    assert q[s1, 0] == 2.0
+    update(s1, 0, 10.0, None)
+    assert q[s1, 0] == pytest.approx(3.6)
+    update(s0, 1, 0.0, s1)  # 0.2 * (0 + 0.9 * 3.6)
+    assert q[s0, 1] == pytest.approx(0.648)
+    update(s0, 1, 5.0, s1)  # 0.648 + 0.2 * (5 + 3.24 - 0.648)
+    assert q[s0, 1] == pytest.approx(2.1664)
+    mt, pos = stream(0)
+    assert entries == 2 and qlearning.greedy(q, s0, mt, pos, 0) == 1
 
 
 def test_maql_acts_on_its_part_of_the_greedy_joint_action():
-    learners = [JointActionQLearning(5, 3, own, random.Random(own)) for own in range(3)]
-    assert learners[0].joint_index((2, 3, 4)) == 2 * 25 + 3 * 5 + 4
-    for learner in learners:
-        learner.update("s", 69, 100.0, None)  # joint action (2, 3, 4) paid
-        learner.update("s", 0, 50.0, None)  # (0, 0, 0) paid less
-    assert [learner.act("s", explore=False) for learner in learners] == [2, 3, 4]
+    q, _, _ = rows(1, 125)
+    qlearning.update(q, 0, 2 * 25 + 3 * 5 + 4, 100.0, 0.2)  # joint action (2, 3, 4) paid
+    qlearning.update(q, 0, 0, 50.0, 0.2)  # (0, 0, 0) paid less
+    mt, pos = stream(0)
+    assert [qlearning.act(q, 0, False, 0.1, 5, 5 ** (2 - own), mt, pos, 0) for own in range(3)] == [2, 3, 4]
 
 
 def test_maql_agent_learns_from_the_joint_action():
     config = RunConfig(algorithm="maql")
     codec = LearningAgent.codec(config)
-    agent = LearningAgent(config, "miner-1", 0, codec)
-    s0 = codec.encode({"miner": [(0, 0), (1, 1), (2, 2)], "gold": [(4, 4)] * 6})
-    s1 = codec.encode({"miner": [(0, 1), (1, 1), (2, 2)], "gold": [(-1, -1)] * 6})
-    agent.observe(0, 0, False, 0.0, 0, s0)
-    agent.observe(0, 1, False, 100.0, TERMINAL, s1, joint=(0, 4, 1))
-    assert agent.learner.value(agent.key(s0), 0 * 25 + 4 * 5 + 1) == 20.0
-    assert agent.learner.entries == 1
+    agent = LearningAgent(config, "miner-1")
+    s0 = codec.code({"miner": [(0, 0), (1, 1), (2, 2)], "gold": [(4, 4)] * 6})
+    s1 = codec.code({"miner": [(0, 1), (1, 1), (2, 2)], "gold": [(-1, -1)] * 6})
+    observe(agent, 0, 0, False, 0.0, 0, s0)
+    observe(agent, 0, 1, False, 100.0, TERMINAL, s1, joint=(0, 4, 1))
+    assert agent.value(0, agent.key(s0), 0 * 25 + 4 * 5 + 1) == 20.0
+    assert agent.table.entries[0] == 1
 
 
 def test_saql_moves_one_miner_per_step():
@@ -83,30 +92,38 @@ def test_only_maql_nodes_receive_the_joint_action(algorithm):
             for owner, key, p in bus.deliveries
             if owner is nodes[0] and key == "moomdp/t/state"
         ]
-        entries = [m["trials"][0] for m in states if m["trials"]]
+        steps = [(columns(m, STATE_COLUMNS)["step"][0], m["objects"]["miner"]) for m in states]
         moved = [
-            sum(a != b for a, b in zip(x[6]["miner"], y[6]["miner"]))
-            for x, y in zip(entries, entries[1:])
-            if y[2] == x[2] + 1
+            sum(a != b for a, b in zip(x, y)) for (k, x), (k1, y) in zip(steps, steps[1:]) if k1 == k + 1
         ]
         assert max(moved) == 1 and len(moved) > 100
 
 
 def test_q_learning_breaks_ties_among_stored_and_unstored_zeros_alike():
-    q = QLearning(4, random.Random(3))
-    q.update("s", 2, 0.0, None)  # stored, but still 0: it ties with the three never updated
+    q, _, _ = rows(1, 4)
+    assert (
+        qlearning.update(q, 0, 2, 0.0, 0.2) == 1
+    )  # stored, but still 0: it ties with the three never updated
+    mt, pos = stream(3)
     draws = random.Random(3)
-    assert [q.greedy("s") for _ in range(20)] == [draws.randrange(4) for _ in range(20)]
-    q.update("s", 1, 1.0, None)
-    assert q.greedy("s") == 1 and q.entries == 2
+    assert [qlearning.greedy(q, 0, mt, pos, 0) for _ in range(20)] == [draws.randrange(4) for _ in range(20)]
+    qlearning.update(q, 0, 1, 1.0, 0.2)
+    assert qlearning.greedy(q, 0, mt, pos, 0) == 1
 
 
 def test_q_learning_snapshot_survives_pickling_and_resumes_exactly():
-    a = JointActionQLearning(5, 3, 1, random.Random(7))
+    config = RunConfig(algorithm="maql", trials=1)
+    codec = LearningAgent.codec(config)
+    rng = random.Random(7)
+    states = [codec.code(Goldmine(config.spec).base_state(rng)) for _ in range(9)]
+    a = LearningAgent(config, "miner-1")
     for step in range(200):
-        a.update(step % 9, (step * 7) % 125, float(step % 3), (step + 1) % 9)
-        a.act(step % 9, explore=True)
-    b = JointActionQLearning(5, 3, 1, random.Random(0))
-    b.restore(pickle.loads(pickle.dumps(a.snapshot())))
-    assert b.table == a.table and b.entries == a.entries
-    assert [b.act(s, explore=True) for s in range(9)] == [a.act(s, explore=True) for s in range(9)]
+        joint = [rng.randrange(5) for _ in range(3)]
+        observe(a, 0, step, False, float(step % 3), RUNNING, states[step % 9], joint=joint)
+    b = LearningAgent(config, "miner-1")
+    b.restore(0, pickle.loads(pickle.dumps(a.snapshot(0))))
+    assert b.snapshot(0) == a.snapshot(0) and a.table.entries[0] > 50
+    joint = (1, 2, 3)  # a checkpoint is taken between episodes: the next one follows
+    assert [observe(b, 1, k, False, 1.0, RUNNING, s, joint) for k, s in enumerate(states)] == [
+        observe(a, 1, k, False, 1.0, RUNNING, s, joint) for k, s in enumerate(states)
+    ]

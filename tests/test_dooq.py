@@ -3,60 +3,85 @@
 import random
 
 import pytest
+from learners import observe, rows, stream
 
-from moomdp.dooq import DOOQ
-from moomdp.seeding import below
+from moomdp import dooq
+from moomdp.agent import LearningAgent
+from moomdp.config import RunConfig
+from moomdp.goldmine import Goldmine
+from moomdp.protocol import RUNNING, TERMINAL
+
+S1, S2, S3 = 0, 1, 2
+GAMMA = 0.9
 
 
 def test_eq1_eq2_hand_computed_sequence():
-    q = DOOQ(5, random.Random(0), gamma=0.9, epsilon=0.1)
-    q.update("s1", 2, 0.0, "s2")  # 0 + 0.9 * 0 = 0: stored, max not raised
-    assert q.values() == {("s1", 2): 0.0} and "s1" not in q.policy
-    q.update("s2", 4, 100.0, None)  # terminal: target = r
-    assert q.values()[("s2", 4)] == 100.0 and q.policy["s2"] == 4
-    q.update("s1", 2, 0.0, "s2")  # 0 + 0.9 * 100 = 90 raises max Q(s1) -> pi(s1) = 2
-    assert q.values()[("s1", 2)] == 90.0 and q.policy["s1"] == 2
-    q.update("s1", 3, 50.0, None)  # 50 < 90: stored, pi unchanged
-    assert q.values()[("s1", 3)] == 50.0 and q.policy["s1"] == 2
-    q.update("s1", 3, 0.0, "s2")  # 90 ties the max: not raised, pi unchanged
-    assert q.values()[("s1", 3)] == 90.0 and q.policy["s1"] == 2
-    q.update("s1", 1, 100.0, "s2")  # 100 + 90 = 190 raises the max -> pi(s1) = 1
-    assert q.values()[("s1", 1)] == 190.0 and q.policy["s1"] == 1
-    q.update("s1", 1, 0.0, None)  # optimistic: a lower target never lowers Q
-    assert q.values()[("s1", 1)] == 190.0
-    assert (q.max_value("s1"), q.max_value("s2"), q.max_value("s3")) == (190.0, 100.0, 0.0)
-    assert q.entries == 4
+    q, best, policy = rows(3, 5)
+    entries = 0
+
+    def update(row, action, reward, following):
+        nonlocal entries
+        target = reward if following is None else reward + GAMMA * best[following]
+        entries += dooq.update(q, best, policy, row, action, target)
+
+    update(S1, 2, 0.0, S2)  # 0 + 0.9 * 0 = 0: stored, max not raised
+    assert q[S1].tolist() == [-1, -1, 0.0, -1, -1] and policy[S1] == -1
+    update(S2, 4, 100.0, None)  # terminal: target = r
+    assert q[S2, 4] == 100.0 and policy[S2] == 4
+    update(S1, 2, 0.0, S2)  # 0 + 0.9 * 100 = 90 raises max Q(s1) -> pi(s1) = 2
+    assert q[S1, 2] == 90.0 and policy[S1] == 2
+    update(S1, 3, 50.0, None)  # 50 < 90: stored, pi unchanged
+    assert q[S1, 3] == 50.0 and policy[S1] == 2
+    update(S1, 3, 0.0, S2)  # 90 ties the max: not raised, pi unchanged
+    assert q[S1, 3] == 90.0 and policy[S1] == 2
+    update(S1, 1, 100.0, S2)  # 100 + 90 = 190 raises the max -> pi(s1) = 1
+    assert q[S1, 1] == 190.0 and policy[S1] == 1
+    update(S1, 1, 0.0, None)  # optimistic: a lower target never lowers Q
+    assert q[S1, 1] == 190.0
+    assert best.tolist() == [190.0, 100.0, 0.0] and entries == 4
 
 
-def test_greedy_uses_the_policy_else_a_seeded_tie_break():
-    q = DOOQ(5, random.Random(7), epsilon=1.0)
-    q.update("s", 3, 1.0, None)
-    assert {q.act("s", explore=False) for _ in range(50)} == {3}
-    unseen = [q.act("t", explore=False) for _ in range(200)]
-    assert set(unseen) == {0, 1, 2, 3, 4}
-    same = DOOQ(5, random.Random(7), epsilon=1.0)
-    same.update("s", 3, 1.0, None)
-    assert [same.act("s", explore=False) for _ in range(50)] + [
-        same.act("t", explore=False) for _ in range(200)
-    ] == [3] * 50 + unseen
+def test_greedy_uses_the_policy_else_the_seeded_tie_break():
+    q, best, policy = rows(2, 5)
+    dooq.update(q, best, policy, S1, 3, 1.0)
+    mt, pos = stream(7)
+    greedy = [dooq.act(policy, S1, False, 1.0, 5, mt, pos, 0) for _ in range(50)]
+    unset = [dooq.act(policy, S2, False, 1.0, 5, mt, pos, 0) for _ in range(100)]
+    never = [dooq.act(policy, -1, False, 1.0, 5, mt, pos, 0) for _ in range(100)]
+    draws = random.Random(7)  # the policy draws nothing; an unset one draws randrange(5)
+    assert greedy == [3] * 50 and unset + never == [draws.randrange(5) for _ in range(200)]
 
 
 def test_exploration_rate():
-    q = DOOQ(5, random.Random(1), epsilon=0.1)
-    q.update("s", 0, 1.0, None)
-    actions = [q.act("s", explore=True) for _ in range(10_000)]
+    q, best, policy = rows(1, 5)
+    dooq.update(q, best, policy, S1, 0, 1.0)
+    mt, pos = stream(1)
+    actions = [dooq.act(policy, S1, True, 0.1, 5, mt, pos, 0) for _ in range(10_000)]
     off_policy = sum(a != 0 for a in actions) / len(actions)
     assert off_policy == pytest.approx(0.1 * 4 / 5, abs=0.01)
 
 
 def test_snapshot_restore_resumes_exactly():
-    a = DOOQ(5, random.Random(3))
-    a.update("s", 1, 5.0, None)
-    snap = a.snapshot()
-    b = DOOQ(5, random.Random(99))
-    b.restore(snap)
-    assert [a.act("x", True) for _ in range(20)] == [b.act("x", True) for _ in range(20)]
-    assert b.values() == a.values() and b.policy == a.policy and b.entries == a.entries == 1
+    config = RunConfig(trials=2)
+    codec = LearningAgent.codec(config)
+    domain = Goldmine(config.spec)
+    a = LearningAgent(config, "miner-0")
+    rng = random.Random(3)
+    for step in range(300):
+        state = codec.code(domain.base_state(rng))
+        done = TERMINAL if step == 299 else RUNNING
+        observe(a, 0, step, False, float(step % 7 == 0), done, state, trial=1)
+    snap = a.snapshot(1)
+    b = LearningAgent(config, "miner-0")
+    b.restore(1, snap)
+    assert b.snapshot(1) == snap and snap["table"]["entries"] > 100
+    states = [codec.code(domain.base_state(rng)) for _ in range(100)]
+    runs = [
+        [observe(x, 1, k, False, float(k % 5 == 0), RUNNING, s, trial=1) for k, s in enumerate(states)]
+        for x in (a, b)
+    ]
+    assert runs[0] == runs[1] and len(set(runs[0])) > 1
+    assert a.snapshot(1) == b.snapshot(1) and a.snapshot(1) != snap
 
 
 # The climbing game (Claus & Boutilier 1998), shifted by +30 so rewards are >= 0.
@@ -67,40 +92,46 @@ PAYOFF = [[r + 30 for r in row] for row in CLIMBING]
 class IndependentQ:
     """Naive independent Q-learning with a learning rate: the baseline that fails."""
 
-    def __init__(self, rng, alpha=0.1, epsilon=0.1):
-        self.q, self.rng, self.alpha, self.epsilon = [0.0] * 3, rng, alpha, epsilon
+    def __init__(self, seed, alpha=0.1, epsilon=0.1):
+        self.q, self.rng, self.alpha, self.epsilon = [0.0] * 3, random.Random(seed), alpha, epsilon
 
-    def act(self, key, explore):
+    def act(self, explore):
         if explore and self.rng.random() < self.epsilon:
             return self.rng.randrange(3)
         best = max(self.q)
         return self.rng.choice([a for a in range(3) if self.q[a] == best])
 
-    def update(self, key, action, reward, next_key):
+    def update(self, action, reward):
         self.q[action] += self.alpha * (reward - self.q[action])
+
+
+class OneStateDOOQ:
+    """DOO-Q's rules on the game's single state."""
+
+    def __init__(self, seed, epsilon=0.1):
+        (self.q, self.best, self.policy), (self.mt, self.pos) = rows(1, 3), stream(seed)
+        self.epsilon = epsilon
+
+    def act(self, explore):
+        return dooq.act(self.policy, 0, explore, self.epsilon, 3, self.mt, self.pos, 0)
+
+    def update(self, action, reward):
+        dooq.update(self.q, self.best, self.policy, 0, action, reward)
 
 
 def greedy_joint_after_training(make, seed, episodes=10_000):
     # (a, a) needs both agents to explore at once, about once in 900 episodes
-    agents = [make(random.Random(seed * 10 + i)) for i in range(2)]
+    agents = [make(seed * 10 + i) for i in range(2)]
     for _ in range(episodes):  # one-step episodes of a stateless game
-        a, b = (agent.act("s", explore=True) for agent in agents)
+        a, b = (agent.act(explore=True) for agent in agents)
         for agent, own in zip(agents, (a, b)):
-            agent.update("s", own, float(PAYOFF[a][b]), None)
-    return tuple(agent.act("s", explore=False) for agent in agents)
+            agent.update(own, float(PAYOFF[a][b]))
+    return tuple(agent.act(explore=False) for agent in agents)
 
 
 def test_dooq_coordinates_on_the_climbing_game_where_independent_learners_fail():
     seeds = range(20)
-    dooq = [greedy_joint_after_training(lambda r: DOOQ(3, r, epsilon=0.1), s) for s in seeds]
+    coordinated = [greedy_joint_after_training(OneStateDOOQ, s) for s in seeds]
     naive = [greedy_joint_after_training(IndependentQ, s) for s in seeds]
-    assert all(joint == (0, 0) for joint in dooq)  # the optimum, 41, every time
+    assert all(joint == (0, 0) for joint in coordinated)  # the optimum, 41, every time
     assert sum(joint == (0, 0) for joint in naive) <= 5  # mostly miscoordinated
-
-
-def test_below_draws_what_randrange_draws():
-    # below() replaces randrange on the hot path; the same stream must give the same numbers
-    for n in (1, 2, 3, 5, 6, 15, 125, 216):
-        a, b = random.Random(n), random.Random(n)
-        assert [below(a, n) for _ in range(500)] == [b.randrange(n) for _ in range(500)]
-        assert a.getstate() == b.getstate()

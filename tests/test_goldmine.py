@@ -4,11 +4,12 @@ coded transition the env server runs."""
 import dataclasses
 import random
 
+import numpy as np
 import pytest
 
 from moomdp.codec import StateCodec
 from moomdp.goldmine import EAST, GET_GOLD, NOOP, NORTH, SOUTH, WEST, Goldmine, GoldmineSpec
-from moomdp.goldmine_codes import CodedGoldmine
+from moomdp.goldmine_codes import DOES_NOT_ACT, CodedGoldmine, terminal
 from moomdp.seeding import generator
 
 G = 0.9
@@ -177,11 +178,12 @@ def test_the_coded_step_is_the_rules_transition_by_transition(preset, miners, gr
         gold = [rng.choice(cells) if rng.random() < left else (-1, -1) for _ in range(n_gold)]
         s = state([rng.choice(cells) for _ in range(miners)], gold)
         joint = [None if rng.random() < 0.1 else rng.randrange(domain.spec.n_actions) for _ in range(miners)]
-        codes = codec.code(s)
-        reward = coded.step(codes["miner"], codes["gold"], joint)
+        codes = {name: np.array(c) for name, c in codec.code(s).items()}
+        coded_joint = np.array([DOES_NOT_ACT if a is None else a for a in joint])
+        reward = coded.step(codes["miner"], codes["gold"], coded_joint)
         expected, events = domain.step(s, joint)
-        assert codes == codec.code(s) and reward == expected
-        assert coded.terminal(codes["gold"]) == domain.is_terminal(s)
+        assert {name: c.tolist() for name, c in codes.items()} == codec.code(s) and reward == expected
+        assert terminal(codes["gold"], coded.collected) == domain.is_terminal(s)
         rewarded += reward > 0
         hits += events["wall"] > 0
         ended += domain.is_terminal(s)

@@ -13,8 +13,8 @@ from moomdp.protocol import ProtocolError
 def key(algorithm, miner, s):
     config = RunConfig(algorithm=algorithm)
     codec = LearningAgent.codec(config)
-    agent = LearningAgent(config, f"miner-{miner}", 0, codec)
-    return agent.key(codec.encode(s))
+    agent = LearningAgent(config, f"miner-{miner}")
+    return agent.key(codec.code(s))
 
 
 S = {"miner": [(0, 0), (1, 2), (3, 3)], "gold": [(1, 1), (4, 4), (-1, -1), (2, 0), (2, 0), (0, 3)]}
@@ -53,19 +53,18 @@ def test_kappa_of_the_formalism():
 
 
 @pytest.mark.parametrize("algorithm", ["dooq", "dql", "saql"])
-def test_the_agents_key_is_the_formalisms_kappa_packed(algorithm):
+def test_the_agents_key_is_the_formalisms_kappa_in_codes(algorithm):
     config = RunConfig(algorithm=algorithm)
-    codec = LearningAgent.codec(config)
     rng = random.Random(2)
     for role in config.roles:
-        agent = LearningAgent(config, role.id, 0, codec)
+        agent = LearningAgent(config, role.id)
         for _ in range(300):
             s = {
                 "miner": bytes(rng.randrange(25) for _ in range(3)),
                 "gold": bytes(rng.randrange(36) for _ in range(6)),
             }
             kappa = abstract_state(s, "miner", role.view, KEY_CLASSES, role.abstracted)
-            assert agent.key(s) == codec.pack(kappa)
+            assert agent.key(s) == kappa
 
 
 def test_distinct_abstract_states_get_distinct_keys():
@@ -83,13 +82,14 @@ def test_codes_on_the_wire_are_the_documented_mixed_radix_numbers():
     wire = codec.encode(S)
     assert wire["miner"] == bytes([5 * x + y for x, y in S["miner"]])
     assert wire["gold"] == bytes([6 * (x + 1) + (y + 1) for x, y in S["gold"]])
-    assert codec.attributes(codec.decode(wire)) == {name: list(map(tuple, objs)) for name, objs in S.items()}
+    decoded = {name: codes[0] for name, codes in codec.decode(wire, 1).items()}
+    assert codec.attributes(decoded) == {name: list(map(tuple, objs)) for name, objs in S.items()}
 
 
 def test_codec_rejects_malformed_objects():
     codec = LearningAgent.codec(RunConfig())
     good = codec.encode(S)
-    assert codec.decode(good) == good
+    assert {name: codes.tobytes() for name, codes in codec.decode(good, 1).items()} == good
     bad = [
         {**good, "miner": good["miner"][:2]},  # an object missing
         {**good, "miner": bytes([25, 0, 0])},  # off the grid (codes 0-24)
@@ -100,19 +100,20 @@ def test_codec_rejects_malformed_objects():
     ]
     for objects in bad:
         with pytest.raises(ProtocolError):
-            codec.decode(objects)
+            codec.decode(objects, 1)
 
 
 def test_large_maps_pack_wide_codes():
     config = RunConfig(grid=20, miners=12, gold=96)
     codec = LearningAgent.codec(config)
-    agent = LearningAgent(config, "miner-0", 0, codec)
+    agent = LearningAgent(config, "miner-0")
     base = {"miner": [(19, 19)] * 12, "gold": [(-1, -1)] * 96}
     moved = {"miner": [(19, 18)] + [(19, 19)] * 11, "gold": base["gold"]}
-    assert agent.key(codec.encode(base)) != agent.key(codec.encode(moved))
+    assert agent.key(codec.code(base)) != agent.key(codec.code(moved))
     assert len(codec.codes["gold"]) == 21 * 21 > 256
     wire = codec.encode(moved)
     assert len(wire["gold"]) == 2 * 96  # two bytes per code
-    assert codec.attributes(codec.decode(wire)) == moved
+    decoded = {name: codes[0] for name, codes in codec.decode(wire, 1).items()}
+    assert codec.attributes(decoded) == moved
     with pytest.raises(ProtocolError):
-        codec.decode({**wire, "gold": (21 * 21).to_bytes(2, "little") * 96})
+        codec.decode({**wire, "gold": (21 * 21).to_bytes(2, "little") * 96}, 1)

@@ -13,7 +13,7 @@ from moomdp.bus import LoopbackBus
 from moomdp.component import Component, RunError, serve
 from moomdp.config import RunConfig
 from moomdp.launch import run_loopback
-from moomdp.protocol import Keys, ProtocolError, decode, encode
+from moomdp.protocol import STATE_COLUMNS, Keys, ProtocolError, column_bytes, columns, decode, encode
 from orchestrator.orchestrator import Orchestrator
 
 CONFIG = RunConfig(run_id="t", trials=3, episodes=60, eval_every=20, seed=5)
@@ -97,47 +97,49 @@ class Saboteur(Component):
     def on_state(self, key, payload):
         try:
             msg = decode(payload, "state", self.keys.run_id)
-            tick = msg["tick"]
-            if payload in self.own or not msg["trials"] or tick % 5:
+            tick, entries = msg["tick"], columns(msg, STATE_COLUMNS)
+            n = len(entries["trial"])
+            if payload in self.own or not n or tick % 5:
                 return
         except (ProtocolError, KeyError):
             return
-        entries = msg["trials"]
-        entry = list(entries[0])
+        first = {name: column[:1] for name, column in entries.items()}
+        objects = {name: data[: len(data) // n] for name, data in msg["objects"].items()}
+
+        def state(tick_, run="t", objects_=objects, **changes):
+            fields = column_bytes(STATE_COLUMNS, **{**first, **changes})
+            return encode("state", run, tick=tick_, objects=objects_, **fields)
+
         bad = {
             "random bytes": b"\x93\xff\x00garbage",
             "not msgpack map": msgpack.packb([1, 2, 3]),
             "wrong schema": msgpack.packb({"v": 1, "kind": "state", "run": "t"}),
-            "foreign run": encode("state", "other", tick=tick + 1, trials=[entry]),
-            "wrong types": encode("state", "t", tick="x", trials=5),
+            "foreign run": state(tick + 1, run="other"),
+            "wrong types": encode("state", "t", tick="x", trial=5),
             "truncated": payload[: len(payload) // 2],
         }
-        n = len(entries)
-        miners = b"\xff" * len(entry[6]["miner"])
-        off_grid = [*entry[:2], entry[2] + 1, *entry[3:6], {**entry[6], "miner": miners}]  # the next step
+        off_grid = {**objects, "miner": b"\xff" * len(objects["miner"])}
 
-        def action(tick_, actions):
-            return encode("action", "t", agent="miner-0", tick=tick_, actions=actions, entries=[0] * n)
+        def action(tick_, actions, entries=bytes(4 * n)):
+            return encode("action", "t", agent="miner-0", tick=tick_, actions=actions, entries=entries)
 
         hostile = {
             self.keys.action("miner-0"): [
                 action(tick - 1, bytes(n)),  # stale
                 action(tick, bytes([77] * n)),  # out of range
-                action(tick, bytes(n + 1)),  # another set of entries
+                action(tick, bytes(n + 1), bytes(4 * (n + 1))),  # another set of entries
                 action(tick, [0] * n),  # actions not a byte string
                 # the key and the agent disagree
-                encode("action", "t", agent="miner-1", tick=tick, actions=b"", entries=[]),
+                encode("action", "t", agent="miner-1", tick=tick, actions=b"", entries=b""),
             ],
             self.keys.action("miner-9"): [
-                encode("action", "t", agent="miner-9", tick=tick, actions=bytes(n), entries=[0] * n)
+                encode("action", "t", agent="miner-9", tick=tick, actions=bytes(n), entries=bytes(4 * n))
             ],
             self.keys.state: [
-                encode("state", "t", tick=tick, trials=[entry]),  # stale: already seen
-                encode("state", "t", tick=tick + 10**6, trials=[[99, *entry[1:]]]),  # unknown trial
-                encode(
-                    "state", "t", tick=tick + 10**6, trials=[[entry[0], entry[1], entry[2] + 5, *entry[3:]]]
-                ),
-                encode("state", "t", tick=tick + 10**6, trials=[off_grid]),
+                state(tick),  # stale: already seen
+                state(tick + 10**6, trial=[99]),  # unknown trial
+                state(tick + 10**6, step=first["step"] + 5),  # out of sequence
+                state(tick + 10**6, objects_=off_grid, step=first["step"] + 1),  # the next step, off the grid
             ],
             self.keys.episodes: [
                 encode("episodes", "t", trials=[[0, 0, 0, 0]]),  # out of order or finished
@@ -242,13 +244,13 @@ def test_an_episode_longer_than_the_timeout_keeps_the_run_alive():
     orch = Orchestrator(bus, config, timeout=HEARTBEAT + 0.2)
     env = EnvServer(bus, "t")
     comps = [orch, env, *(AgentNode(bus, "t", a) for a in config.agent_ids)]
-    while not (env.in_tick and env.in_tick[0].step >= 3):  # into the first episode
+    while not (len(env.in_tick) and env.envs.step[0] >= 3):  # into the first episode
         bus.dispatch(0.01, limit=1)
         for c in comps:
             c.tick(time.monotonic())
     time.sleep(HEARTBEAT + 0.3)  # the episode goes on past the orchestrator's timeout
     env.tick(time.monotonic())
-    while bus.dispatch(0.01, limit=1) and env.in_tick[0].step < 6:
+    while bus.dispatch(0.01, limit=1) and env.envs.step[0] < 6:
         pass
     orch.tick(time.monotonic())  # raised "no episode result" before the heartbeat
     assert orch.episodes_done == 0 and not orch.finished

@@ -85,3 +85,9 @@ def test_a_learner_whose_actions_do_not_fit_the_action_byte_is_refused():
     assert RunConfig(algorithm="saql", miners=42).roles[0].n_actions == 210  # fits below 255
     with pytest.raises(ConfigError, match="saql on 60 miners has too many actions for one byte"):
         RunConfig(algorithm="saql", miners=60)
+
+
+def test_maql_beyond_its_joint_action_limit_is_refused():
+    assert RunConfig(algorithm="maql", miners=5).algorithm == "maql"  # 5**5 = 3125 joint actions
+    with pytest.raises(ConfigError, match="maql on 6 miners has 15,625 joint actions per state"):
+        RunConfig(algorithm="maql", miners=6)

@@ -1,0 +1,33 @@
+"""Helpers for the learner tests: bare rows and streams, and one-entry ticks of an agent."""
+
+import random
+
+import numpy as np
+
+from moomdp import mt19937
+from moomdp.qtable import EMPTY, UNSEEN
+
+
+def rows(n_rows, n_actions):
+    """(q, best, policy) of ``n_rows`` states never updated."""
+    return np.full((n_rows, n_actions), UNSEEN), np.zeros(n_rows), np.full(n_rows, EMPTY, np.int16)
+
+
+def stream(seed):
+    """One compiled stream that continues ``random.Random(seed)``."""
+    mt, pos = mt19937.streams(1)
+    mt19937.load(mt, pos, 0, random.Random(seed).getstate())
+    return mt, pos
+
+
+def observe(agent, episode, step, evaluation, reward, done, codes, joint=None, trial=0):
+    """One entry through ``agent.observe``; returns its action."""
+    u4 = lambda v: np.array([v], np.uint32)  # noqa: E731
+    u1 = lambda v: np.array([v], np.uint8)  # noqa: E731
+    fault, actions, _ = agent.observe(
+        u4(trial), u4(episode), u4(step), u1(evaluation), np.array([reward]), u1(done),
+        np.array([codes["miner"]], np.uint8), np.array([codes["gold"]], np.uint8),
+        None if joint is None else np.array([joint], np.uint8),
+    )  # fmt: skip
+    assert fault == "", fault
+    return int(actions[0])
