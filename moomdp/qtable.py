@@ -103,13 +103,14 @@ def _probe(index: np.ndarray, keys: np.ndarray, owner: np.ndarray, slot: int, ke
     it would go."""
     mask = len(index) - 1
     cell = np.int64(_hash(slot, key) & np.uint64(mask))  # uint64 & int64 would be a float
-    while True:
+    for _ in range(len(index)):  # bounded: compiled code cannot be interrupted
         row = index[cell]
         if row == EMPTY:
             return cell
         if owner[row] == slot and (keys[row] == key).all():
             return cell
         cell = (cell + 1) & mask
+    raise RuntimeError("Q-table index full: reserve() must run before rows are added")
 
 
 @njit(cache=True)
