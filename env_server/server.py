@@ -61,6 +61,9 @@ class EnvServer(Participant):
     def __init__(self, bus: Bus, run_id: str, timeout: float = 30.0, state_dir: Path | None = None) -> None:
         super().__init__(bus, run_id, timeout, state_dir)
         self.active: dict[int, int] = {}  # trial -> slot, of an episode in flight or ending
+        # trial -> its next episode (episode, evaluation, cap), started the moment the
+        # one in flight ends, without waiting for the orchestrator
+        self.queued: dict[int, tuple[int, bool, int]] = {}
         self.tick_no = 0
         self.in_tick = np.zeros(0, np.int64)  # the slots sent in this tick, in entry order
         self.replies: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # agent -> (actions, entries)
@@ -94,7 +97,7 @@ class EnvServer(Participant):
         return TrialHandle(self.envs, slot)
 
     def rewind(self, tick_base: int) -> None:
-        self.active, self.in_tick, self.replies = {}, np.zeros(0, np.int64), {}
+        self.active, self.queued, self.in_tick, self.replies = {}, {}, np.zeros(0, np.int64), {}
         self.tick_no = tick_base
 
     def _on_episodes(self, key: str, payload: bytes) -> None:
@@ -104,27 +107,31 @@ class EnvServer(Participant):
         try:
             msg = decode(payload, "episodes", self.keys.run_id)
             commands = [int_row(c, 4, "episode command") for c in field(msg, "trials", tuple)]
-            if len({c[0] for c in commands}) != len(commands):
-                raise ProtocolError("duplicate trial")
+            last: dict[int, tuple[int, int]] = {}  # trial -> (last episode given, how many not over)
             for trial, episode, evaluation, cap in commands:
                 if trial not in self.config.trial_numbers or trial in self.released:
                     raise ProtocolError("unknown or finished trial")
                 if evaluation not in (0, 1) or cap < 0:
                     raise ProtocolError("bad episode command")
-                last = (
-                    self.trials[trial].envs.episode[self.trials[trial].slot] if trial in self.trials else -1
-                )
-                if last + 1 != episode or trial in self.active:
+                if trial not in last:
+                    given = self.envs.episode[trial - self.config.first_trial] if trial in self.trials else -1
+                    queued = self.queued.get(trial)
+                    last[trial] = (queued[0], 2) if queued else (given, int(trial in self.active))
+                given, open_ = last[trial]
+                if given + 1 != episode or open_ == 2:  # one episode ahead at most
                     raise ProtocolError("episode out of order")
+                last[trial] = (episode, open_ + 1)
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
             return
         for trial, episode, evaluation, cap in commands:
             if trial not in self.trials:
                 self.trials[trial] = self.new_trial(trial)
-            slot = self.trials[trial].slot
-            self.envs.start(slot, episode, bool(evaluation), cap)
-            self.active[trial] = slot
+            if trial in self.active:
+                self.queued[trial] = (episode, bool(evaluation), cap)
+            else:
+                self.envs.start(self.trials[trial].slot, episode, bool(evaluation), cap)
+                self.active[trial] = self.trials[trial].slot
         if not len(self.in_tick):
             self._publish_tick()
 
@@ -185,7 +192,7 @@ class EnvServer(Participant):
                 self.bus.publish(
                     self.keys.joint, encode("joint", self.keys.run_id, tick=self.tick_no, joint=u, **cols)
                 )
-        results = []
+        results, following = [], []  # following: ended trials whose next episode is queued
         for i in ended[:n_ended].tolist():
             s = int(slots[i])
             entries = sum(int(sizes[i]) for _, sizes in replies) / len(replies)
@@ -193,8 +200,13 @@ class EnvServer(Participant):
             results.append(
                 [trial, int(e.episode[s]), int(e.step[s]), float(e.ret[s]), float(e.discounted[s]), entries]
             )
-            del self.active[trial]
+            if trial in self.queued:
+                following.append(trial)
+            else:
+                del self.active[trial]
         e.act(slots, joint)
+        for trial in following:  # after act, which steps only the episodes running before it
+            e.start(self.active[trial], *self.queued.pop(trial))
         if results:
             self.bus.publish(self.keys.result, encode("result", self.keys.run_id, trials=results))
         self._publish_tick()

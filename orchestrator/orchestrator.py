@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import logging
 import time
+from collections import Counter
 from dataclasses import astuple
 from pathlib import Path
 from typing import Any
@@ -70,6 +71,9 @@ class Orchestrator(Component):
         self.all_left = 0.0  # when the last component left
         self.pending = list(config.trial_numbers)  # trials not started, in order
         self.next_episode: dict[int, int] = {}  # trials in flight -> episode awaited
+        # trials in flight -> the last episode commanded: one ahead of the one awaited, so
+        # the env server starts it the moment the other ends, without a round trip here
+        self.last_sent: dict[int, int] = {}
         self.started_at: dict[int, float] = {}
         self.wall_time: dict[int, float] = {}
         self.rows: list[Row] = []
@@ -85,7 +89,7 @@ class Orchestrator(Component):
         self.phase = "run"  # or barrier, acks (parts being written), recover, restore
         self.phase_since = 0.0
         self.held: list[list[int]] = []  # episode commands kept back by a barrier or recovery
-        self.outstanding: set[int] = set()  # trials whose episode is out and not reported
+        self.outstanding: Counter[int] = Counter()  # per trial, episodes out and not reported
         self.checkpoints: list[tuple[int, dict]] = []  # committed, oldest first
         self.next_checkpoint = config.checkpoint_every
         self.acks: dict[str, str] = {}  # component -> its part's checksum, or "ok" once restored
@@ -168,7 +172,7 @@ class Orchestrator(Component):
             return
         if self.config.checkpoint_every:
             self._enter("barrier")  # checkpoint 0, the start, before any episode
-        commands = [self._begin(self.pending.pop(0)) for _ in range(self.config.batch)]
+        commands = [c for _ in range(self.config.batch) for c in self._begin(self.pending.pop(0))]
         self._send(commands)
         self._maybe_checkpoint()
 
@@ -177,10 +181,12 @@ class Orchestrator(Component):
         if phase in ("recover", "restore"):
             self.acks = {}
 
-    def _begin(self, trial: int) -> list[int]:
+    def _begin(self, trial: int) -> list[list[int]]:
+        """The commands of a trial's first episodes: the first, and the one after it."""
         self.next_episode[trial] = 0
+        self.last_sent[trial] = min(1, len(self.schedule) - 1)
         self.started_at[trial] = time.monotonic()
-        return self._command(trial, 0)
+        return [self._command(trial, e) for e in range(self.last_sent[trial] + 1)]
 
     def _command(self, trial: int, episode: int) -> list[int]:
         e = self.schedule[episode]
@@ -210,6 +216,7 @@ class Orchestrator(Component):
         return {
             "pending": list(self.pending),
             "next_episode": {str(t): e for t, e in self.next_episode.items()},
+            "last_sent": {str(t): e for t, e in self.last_sent.items()},
             "held": [list(c) for c in self.held],
             "elapsed": {str(t): now - s for t, s in self.started_at.items()},
             "wall_time": {str(t): s for t, s in self.wall_time.items()},
@@ -223,13 +230,14 @@ class Orchestrator(Component):
         now = time.monotonic()
         self.pending = list(state["pending"])
         self.next_episode = {int(t): e for t, e in state["next_episode"].items()}
+        self.last_sent = {int(t): e for t, e in state["last_sent"].items()}
         self.held = [list(c) for c in state["held"]]
         self.started_at = {int(t): now - s for t, s in state["elapsed"].items()}
         self.wall_time = {int(t): s for t, s in state["wall_time"].items()}
         self.rows = [Row(*r) for r in state["rows"]]
         self.env_steps, self.episodes_done = state["env_steps"], state["episodes_done"]
         self.next_checkpoint = state["next_checkpoint"]
-        self.outstanding = set()
+        self.outstanding = Counter()
         if self.progress is not None:
             self.progress.n = self.episodes_done
             self.progress.refresh()
@@ -314,7 +322,9 @@ class Orchestrator(Component):
         commands, released = [], []
         for trial, episode, steps, ret, disc, entries in results:
             e = self.schedule[episode]
-            self.outstanding.discard(trial)
+            self.outstanding[trial] -= 1
+            if not self.outstanding[trial]:
+                del self.outstanding[trial]
             self.env_steps += steps
             self.episodes_done += 1
             if e.evaluation:
@@ -324,17 +334,19 @@ class Orchestrator(Component):
                 self.progress.update(1)
             elapsed = self.last_news - self.started_at[trial]
             over_time = self.config.time_limit and elapsed > self.config.time_limit
-            if episode + 1 < len(self.schedule) and not over_time:
+            if self.last_sent[trial] + 1 < len(self.schedule) and not over_time:
+                self.last_sent[trial] += 1
+                commands.append(self._command(trial, self.last_sent[trial]))
+            if episode < self.last_sent[trial]:
                 self.next_episode[trial] = episode + 1
-                commands.append(self._command(trial, episode + 1))
                 continue
             if over_time:
                 self.log.warning("trial %d stopped at its time limit after episode %d", trial, episode)
-            del self.next_episode[trial]
+            del self.next_episode[trial], self.last_sent[trial]
             self.wall_time[trial] = elapsed
             released.append(trial)
             if self.pending:
-                commands.append(self._begin(self.pending.pop(0)))
+                commands += self._begin(self.pending.pop(0))
         every = self.config.checkpoint_every
         if every and self.phase == "run" and self.episodes_done >= self.next_checkpoint:
             self.next_checkpoint = (self.episodes_done // every + 1) * every

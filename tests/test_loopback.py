@@ -254,3 +254,28 @@ def test_an_episode_longer_than_the_timeout_keeps_the_run_alive():
         pass
     orch.tick(time.monotonic())  # raised "no episode result" before the heartbeat
     assert orch.episodes_done == 0 and not orch.finished
+
+
+def test_a_trial_starts_its_next_episode_in_the_tick_after_its_last():
+    """The orchestrator hands each trial's next episode out in advance, so a trial whose
+    episode ends is back in the very next state message, at step 0 of the next one."""
+    bus = RecordingBus()
+    config = RunConfig(run_id="t", trials=2, episodes=30, eval_every=10)
+    env = EnvServer(bus, "t")
+    agent = AgentNode(bus, "t", "miner-0")
+    serve(
+        bus, [Orchestrator(bus, config), env, agent, *(AgentNode(bus, "t", a) for a in config.agent_ids[1:])]
+    )
+    ticks = [
+        columns(decode(p, "state", "t"), STATE_COLUMNS)
+        for owner, key, p in bus.deliveries
+        if owner is agent and key == "moomdp/t/state"
+    ]
+    follows = 0
+    for now, after in zip(ticks, ticks[1:]):
+        for trial, episode, done in zip(now["trial"], now["episode"], now["done"]):
+            if done and episode + 1 < 30 + 3:  # 30 learning episodes and 3 evaluations
+                (i,) = (after["trial"] == trial).nonzero()[0]
+                assert (after["episode"][i], after["step"][i]) == (episode + 1, 0)
+                follows += 1
+    assert follows == 2 * (30 + 3 - 1)
