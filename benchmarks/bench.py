@@ -20,6 +20,7 @@ while the run runs (startup excluded). ``--quick`` shortens every part.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import statistics
 import subprocess
@@ -143,6 +144,8 @@ def scaling(episodes: int) -> list[tuple[str, int, int, int, float, float]]:
             miners=miners,
             gold=gold,
         )
+        # a map with more than 256 cells compiles kernels for two-byte codes on first use
+        loopback(dataclasses.replace(config, episodes=1, eval_every=1))
         orch_summary, memory = loopback_with_memory(config)
         rows.append(
             (
