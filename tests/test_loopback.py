@@ -279,3 +279,23 @@ def test_a_trial_starts_its_next_episode_in_the_tick_after_its_last():
                 assert (after["episode"][i], after["step"][i]) == (episode + 1, 0)
                 follows += 1
     assert follows == 2 * (30 + 3 - 1)
+
+
+def test_the_env_server_takes_one_episode_ahead_at_most():
+    bus = LoopbackBus()
+    env = EnvServer(bus, "t")
+    bus.publish("moomdp/t/config", encode("config", "t", config=RunConfig(run_id="t", trials=2).to_dict()))
+    bus.dispatch(0.1)
+
+    def episodes(*commands):
+        bus.publish("moomdp/t/episodes", encode("episodes", "t", trials=[list(c) for c in commands]))
+        bus.dispatch(0.1)
+
+    episodes((0, 0, 0, 0), (0, 1, 0, 0), (0, 2, 0, 0))  # two ahead: refused as a whole
+    assert not env.active and env.rejections.counts[("moomdp/t/episodes", "episode out of order")] == 1
+    episodes((0, 0, 0, 0), (0, 1, 1, 0), (1, 0, 0, 7))
+    assert set(env.active) == {0, 1} and env.queued == {0: (1, True, 0)}
+    episodes((0, 2, 0, 0))  # trial 0 already has its next episode
+    episodes((1, 2, 0, 0))  # trial 1's next is episode 1
+    assert env.rejections.counts[("moomdp/t/episodes", "episode out of order")] == 3
+    assert env.queued == {0: (1, True, 0)}
