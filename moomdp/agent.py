@@ -26,8 +26,9 @@ from moomdp.seeding import generator
 
 KEY_CLASSES = ("miner", "gold")
 
-# columns of LearningAgent.track: the last (episode, step) observed, and the (s̃, a)
-# still to learn from (PREV_ROW EMPTY: none)
+# columns of LearningAgent.track: the last (episode, step) observed, the (s̃, a) still
+# to learn from (PREV_ROW EMPTY: none), and the last tick with an entry of the trial
+# (a second entry in one tick is a duplicate)
 EPISODE, STEP, PREV_ROW, PREV_ACTION, SEEN = range(5)
 # what observe_entries returns for a bad entry, as (index + 1) * len(FAULTS) + fault
 FAULTS = (
