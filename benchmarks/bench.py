@@ -7,8 +7,11 @@
 2. the distributed step latency with K = 1 (one trial per message) and its ratio to
    that floor;
 3. environment steps per second, loopback and distributed, K = 1 and K = 70, and the
-   distributed / loopback ratio;
-4. the peak RSS of every process of a distributed 5000-episode DOO-Q trial;
+   distributed / loopback ratio: the median of rounds that alternate the two modes,
+   since a shared machine's load changes within minutes;
+4. the peak memory of every process of a distributed 5000-episode DOO-Q trial: RSS,
+   and PSS and private (USS), as RSS counts every shared library page in full
+   (LLVM's alone is about 70 MiB, shared by every process that compiles kernels);
 5. scaling on loopback: steps/s and one agent's Q-table memory as the miners (3, 6,
    12) and the grid (5, 10, 20, gold scaled with the area) grow; a table and a PNG.
 
@@ -100,8 +103,25 @@ def round_trip_floor(n: int) -> tuple[float, int]:
         router.wait(10)
 
 
-def distributed(config: RunConfig, rss: dict[str, int] | None = None) -> dict:
-    """Run ``config`` as processes; return its summary (and fill ``rss``: peak KiB)."""
+MEMORY = ("Rss", "Pss", "Private")
+
+
+def memory_kib(pid: int) -> dict[str, int]:
+    """RSS, PSS and private memory (KiB) of process ``pid`` now."""
+    rollup = {}
+    for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines()[1:]:
+        name, value, *_ = line.split()
+        rollup[name.rstrip(":")] = int(value)
+    return {
+        "Rss": rollup["Rss"],
+        "Pss": rollup["Pss"],
+        "Private": rollup["Private_Clean"] + rollup["Private_Dirty"],
+    }
+
+
+def distributed(config: RunConfig, peaks: dict[str, dict[str, int]] | None = None) -> dict:
+    """Run ``config`` as processes; return its summary (and fill ``peaks``: per process,
+    the highest of each :data:`MEMORY` figure sampled, KiB)."""
     stop = threading.Event()
 
     def watch(procs):
@@ -109,19 +129,19 @@ def distributed(config: RunConfig, rss: dict[str, int] | None = None) -> dict:
             while not stop.is_set():
                 for name, proc in procs.items():
                     try:
-                        status = Path(f"/proc/{proc.pid}/status").read_text()
+                        now = memory_kib(proc.pid)
                     except OSError:
                         continue
-                    for line in status.splitlines():
-                        if line.startswith("VmHWM:"):
-                            rss[name] = max(rss.get(name, 0), int(line.split()[1]))
+                    peak = peaks.setdefault(name, dict.fromkeys(MEMORY, 0))
+                    for figure in MEMORY:
+                        peak[figure] = max(peak[figure], now[figure])
                 time.sleep(0.2)
 
         threading.Thread(target=poll, daemon=True).start()
 
     with tempfile.TemporaryDirectory() as out:
         try:
-            run_processes(config, Path(out), 60.0, watch if rss is not None else None)
+            run_processes(config, Path(out), 60.0, watch if peaks is not None else None)
         finally:
             stop.set()
         return json.loads((Path(out) / "summary.json").read_text())
@@ -214,22 +234,35 @@ def main() -> None:
     floor, size = round_trip_floor(500 if quick else 3000)
     print(f"1. Zenoh round-trip floor ({size}-byte payload, via a router): {floor * 1e3:.3f} ms median")
 
-    k1 = RunConfig(trials=1, episodes=30 if quick else 100)
-    dist1 = distributed(k1)
-    latency = dist1["run_seconds"] / dist1["env_steps"]
+    rounds = 1 if quick else 3
+    configs = {
+        1: RunConfig(trials=1, episodes=30 if quick else 100),
+        70: RunConfig(trials=70, episodes=5 if quick else 20),
+    }
+    # per K, one (loopback, distributed) pair of rates per round
+    rates = {
+        k: [
+            (loopback(c)["env_steps_per_second"], distributed(c)["env_steps_per_second"])
+            for _ in range(rounds)
+        ]
+        for k, c in configs.items()
+    }
+    latency = 1 / statistics.median(d for _, d in rates[1])
     print(f"2. distributed step latency, K = 1: {latency * 1e3:.3f} ms = {latency / floor:.1f} x the floor")
+    print(f"3. env steps/s, medians of {rounds} rounds, each running loopback then distributed")
+    print("   K        loopback   distributed   distributed/loopback (per round)")
+    for k, runs in rates.items():
+        loop, dist = statistics.median(r for r, _ in runs), statistics.median(d for _, d in runs)
+        ratio = statistics.median(d / r for r, d in runs)
+        each = ", ".join(f"{d / r:.2f}" for r, d in runs)
+        print(f"   {k:<3} {loop:>13,.0f}  {dist:>12,.0f}   {ratio:>6.2f} ({each})", flush=True)
 
-    print("3. env steps/s            loopback   distributed   distributed/loopback")
-    for k, config in ((1, k1), (70, RunConfig(trials=70, episodes=5 if quick else 20))):
-        loop = loopback(config)["env_steps_per_second"]
-        dist = dist1["env_steps_per_second"] if k == 1 else distributed(config)["env_steps_per_second"]
-        print(f"   K = {k:<3}             {loop:>10,.0f}  {dist:>12,.0f}   {dist / loop:>10.2f}", flush=True)
-
-    rss: dict[str, int] = {}
+    peaks: dict[str, dict[str, int]] = {}
     episodes = 500 if quick else 5000
-    distributed(RunConfig(trials=1, episodes=episodes), rss)
-    peaks = ", ".join(f"{name} {kib / 1024:.0f}" for name, kib in sorted(rss.items()))
-    print(f"4. peak RSS (MiB) of a {episodes}-episode DOO-Q trial: {peaks}")
+    distributed(RunConfig(trials=1, episodes=episodes), peaks)
+    print(f"4. peak memory (MiB) of a {episodes}-episode DOO-Q trial: RSS / PSS / private")
+    for name, peak in sorted(peaks.items()):
+        print(f"   {name:<14}" + " / ".join(f"{peak[figure] / 1024:.0f}" for figure in MEMORY))
 
     rows = scaling(5 if quick else 20)
     print("5. scaling (loopback, learning episodes capped at 500 steps)")

@@ -137,8 +137,8 @@ class LearningAgent:
     def key(self, objects: Mapping[str, Sequence[int]]) -> tuple[int, ...]:
         """κ(s, z) of one state in codes, as the codes its row is stored under."""
         key = np.empty(self.table.keys.shape[1], np.int32)
-        miners, gold = (np.fromiter(objects[name], np.int64) for name in KEY_CLASSES)
-        kappa(miners, gold, self.ints, key)
+        miners, gold = (np.fromiter(objects[name], np.int64).reshape(1, -1) for name in KEY_CLASSES)
+        kappa(miners, gold, 0, self.ints, key)
         return tuple(key.tolist())
 
     def value(self, slot: int, key: tuple[int, ...], action: int) -> float:
@@ -162,23 +162,40 @@ class LearningAgent:
         self.track[slot, EPISODE] = snap["episode"]
 
 
-@njit(cache=True)
-def kappa(miners: np.ndarray, gold: np.ndarray, ints: np.ndarray, key: np.ndarray) -> None:
-    """κ(s, z) into ``key``: the agent's own miner, the others, then the gold; a class
-    abstracted away is a multiset (sorted codes)."""
+# The kernels index 2-D arrays element by element and never take a row view such as
+# miners[i]: each view costs two atomic reference count updates, which were a quarter
+# of an agent's time.
+
+
+@njit(cache=True, inline="always")
+def kappa(miners: np.ndarray, gold: np.ndarray, i: int, ints: np.ndarray, key: np.ndarray) -> None:
+    """κ(s, z) of entry ``i`` into ``key``: the agent's own miner, the others, then the
+    gold; a class abstracted away is a multiset (sorted codes)."""
     view, m = ints[1], ints[2]
-    key[0] = miners[view]
+    key[0] = miners[i, view]
     j = 1
-    for i in range(m):
-        if i != view:
-            key[j] = miners[i]
+    for o in range(m):
+        if o != view:
+            key[j] = miners[i, o]
             j += 1
-    for i in range(len(gold)):
-        key[m + i] = gold[i]
+    for o in range(gold.shape[1]):
+        key[m + o] = gold[i, o]
     if ints[3]:
-        key[1:m].sort()
+        _sort(key, 1, m)
     if ints[4]:
-        key[m:].sort()
+        _sort(key, m, len(key))
+
+
+@njit(cache=True, inline="always")
+def _sort(key: np.ndarray, lo: int, hi: int) -> None:
+    """Sort ``key[lo:hi]`` in place (insertion sort: a handful of codes)."""
+    for a in range(lo + 1, hi):
+        code = key[a]
+        b = a - 1
+        while b >= lo and key[b] > code:
+            key[b + 1] = key[b]
+            b -= 1
+        key[b + 1] = code
 
 
 @njit(cache=True)
@@ -207,18 +224,18 @@ def observe_entries(
             in_sequence = episode[i] == track[s, EPISODE] and step[i] == track[s, STEP] + 1
         if not in_sequence:
             return (i + 1) * n_faults + 4
-        for code in miners[i]:
-            if code >= ints[8]:
+        for o in range(miners.shape[1]):
+            if miners[i, o] >= ints[8]:
                 return (i + 1) * n_faults + 5
-        for code in gold[i]:
-            if code >= ints[9]:
+        for o in range(gold.shape[1]):
+            if gold[i, o] >= ints[9]:
                 return (i + 1) * n_faults + 6
     rule, n_moves, place, radix = ints[0], ints[5], ints[6], ints[7]
     gamma, alpha, epsilon = floats[0], floats[1], floats[2]
     key = np.empty(keys.shape[1], np.int32)
     for i in range(len(trials)):
         s = np.int64(trials[i]) - first
-        kappa(miners[i], gold[i], ints, key)
+        kappa(miners, gold, i, ints, key)
         learning = evaluation[i] == 0
         if step[i] == 0:
             track[s, PREV_ROW] = EMPTY
@@ -229,8 +246,8 @@ def observe_entries(
             action = track[s, PREV_ACTION]
             if radix:
                 action = 0
-                for a in joint[i]:
-                    action = action * radix + a
+                for o in range(joint.shape[1]):
+                    action = action * radix + joint[i, o]
             following = EMPTY if done[i] == TERMINAL else find(index, keys, owner, s, key)
             if rule == DOOQ_RULE:
                 target = reward[i]

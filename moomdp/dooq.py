@@ -22,7 +22,7 @@ from moomdp import mt19937
 from moomdp.qtable import EMPTY
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def update(
     q: np.ndarray, best: np.ndarray, policy: np.ndarray, row: int, action: int, target: float
 ) -> int:
@@ -44,7 +44,7 @@ def update(
     return new
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def act(
     policy: np.ndarray,
     row: int,

@@ -44,20 +44,21 @@ def generator_of(mt: np.ndarray, pos: np.ndarray, i: int) -> random.Random:
     return rng
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def next32(mt: np.ndarray, pos: np.ndarray, i: int) -> np.uint32:
     """The next 32-bit output of stream ``i`` (CPython's ``genrand_uint32``)."""
+    # mt[i, j], never a row view mt[i]: each view costs compiled code two atomic
+    # reference count updates, which were a quarter of an agent's time
     k = pos[i]
-    s = mt[i]
     if k >= N:
         for j in range(N):
-            y = (s[j] & np.uint32(0x80000000)) | (s[(j + 1) % N] & np.uint32(0x7FFFFFFF))
-            v = s[(j + M) % N] ^ (y >> np.uint32(1))
+            y = (mt[i, j] & np.uint32(0x80000000)) | (mt[i, (j + 1) % N] & np.uint32(0x7FFFFFFF))
+            v = mt[i, (j + M) % N] ^ (y >> np.uint32(1))
             if y & np.uint32(1):
                 v ^= np.uint32(0x9908B0DF)
-            s[j] = v
+            mt[i, j] = v
         k = 0
-    y = s[k]
+    y = mt[i, k]
     pos[i] = k + 1
     y ^= y >> np.uint32(11)
     y ^= (y << np.uint32(7)) & np.uint32(0x9D2C5680)
@@ -66,7 +67,7 @@ def next32(mt: np.ndarray, pos: np.ndarray, i: int) -> np.uint32:
     return y
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def uniform(mt: np.ndarray, pos: np.ndarray, i: int) -> float:
     """``random()``: 53 random bits from two outputs, in [0, 1)."""
     a = next32(mt, pos, i) >> np.uint32(5)
@@ -74,7 +75,7 @@ def uniform(mt: np.ndarray, pos: np.ndarray, i: int) -> float:
     return (a * 67108864.0 + b) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def below(mt: np.ndarray, pos: np.ndarray, i: int, n: int) -> int:
     """``randrange(n)`` for ``1 <= n < 2**32``: ``getrandbits(n.bit_length())`` until
     the draw is below ``n``, as CPython's ``_randbelow`` does."""

@@ -20,17 +20,17 @@ from moomdp import mt19937
 from moomdp.qtable import EMPTY
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def max_value(q: np.ndarray, row: int) -> float:
     """max_a Q(row, a), 0 for a state never updated."""
     best = 0.0
     if row != EMPTY:
-        for v in q[row]:
-            best = max(best, v)
+        for a in range(q.shape[1]):  # not q[row]: a view costs atomic reference counting
+            best = max(best, q[row, a])
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def update(q: np.ndarray, row: int, action: int, target: float, alpha: float) -> int:
     """One backup of Q(row, action) towards ``target``; return 1 if the entry was new."""
     old = q[row, action]
@@ -42,7 +42,7 @@ def update(q: np.ndarray, row: int, action: int, target: float, alpha: float) ->
     return new
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def greedy(q: np.ndarray, row: int, mt: np.ndarray, pos: np.ndarray, stream: int) -> int:
     """An action of maximal value, ties drawn from generator ``stream``."""
     n = q.shape[1]
@@ -67,7 +67,7 @@ def greedy(q: np.ndarray, row: int, mt: np.ndarray, pos: np.ndarray, stream: int
     return first
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def act(
     q: np.ndarray,
     row: int,

@@ -89,7 +89,7 @@ class QTable:
         return len(self.rows_of(slot)) * per_row
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _hash(slot: int, key: np.ndarray) -> np.uint64:
     h = np.uint64(14695981039346656037) ^ np.uint64(slot)
     for code in key:
@@ -97,7 +97,16 @@ def _hash(slot: int, key: np.ndarray) -> np.uint64:
     return h ^ (h >> np.uint64(29))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _is_key(keys: np.ndarray, row: int, key: np.ndarray) -> bool:
+    # element by element: a row view keys[row] would cost atomic reference counting
+    for j in range(len(key)):
+        if keys[row, j] != key[j]:
+            return False
+    return True
+
+
+@njit(cache=True, inline="always")
 def _probe(index: np.ndarray, keys: np.ndarray, owner: np.ndarray, slot: int, key: np.ndarray) -> int:
     """The index cell of (slot, key): the one holding its row, or the empty one where
     it would go."""
@@ -107,19 +116,19 @@ def _probe(index: np.ndarray, keys: np.ndarray, owner: np.ndarray, slot: int, ke
         row = index[cell]
         if row == EMPTY:
             return cell
-        if owner[row] == slot and (keys[row] == key).all():
+        if owner[row] == slot and _is_key(keys, row, key):
             return cell
         cell = (cell + 1) & mask
     raise RuntimeError("Q-table index full: reserve() must run before rows are added")
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def find(index: np.ndarray, keys: np.ndarray, owner: np.ndarray, slot: int, key: np.ndarray) -> int:
     """The row of (slot, key), or ``EMPTY``."""
     return index[_probe(index, keys, owner, slot, key)]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def add(
     index: np.ndarray, keys: np.ndarray, owner: np.ndarray, used: np.ndarray, slot: int, key: np.ndarray
 ) -> int:
