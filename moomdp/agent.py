@@ -129,7 +129,7 @@ class LearningAgent:
             trials, episode, step, evaluation, reward, done, miners, gold,
             np.zeros((0, 0), np.uint8) if joint is None else joint,
             self.first, self.ticks, self.released, self.track, self.mt, self.pos,
-            t.keys, t.owner, t.q, t.best, t.policy, t.index, t.used, t.entries,
+            t.keys, t.owner, t.q, t.best, t.policy, t.index, t.counts, t.free, t.entries,
             self.ints, self.floats, actions, sizes,
         )  # fmt: skip
         return FAULTS[fault % N_FAULTS], actions, sizes
@@ -202,7 +202,7 @@ def _sort(key: np.ndarray, lo: int, hi: int) -> None:
 def observe_entries(
     trials, episode, step, evaluation, reward, done, miners, gold, joint,
     first, tick, released, track, mt, pos,
-    keys, owner, q, best, policy, index, used, entries,
+    keys, owner, q, best, policy, index, counts, free, entries,
     ints, floats, actions, sizes,
 ):  # fmt: skip
     """Check every entry, then learn and act on each; see :meth:`LearningAgent.observe`.
@@ -263,7 +263,11 @@ def observe_entries(
         if done[i] != RUNNING:
             actions[i] = NO_ACTION
         else:
-            row = add(index, keys, owner, used, s, key) if learning else find(index, keys, owner, s, key)
+            row = (
+                add(index, keys, owner, counts, free, s, key)
+                if learning
+                else find(index, keys, owner, s, key)
+            )
             if rule == DOOQ_RULE:
                 action = dooq.act(policy, row, learning, epsilon, n_moves, mt, pos, s)
             else:

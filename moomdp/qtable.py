@@ -5,7 +5,9 @@ One row per (trial slot, abstract state) ever updated: its key (the κ codes), Q
 unset; DOO-Q only). Rows live in growable numpy arrays shared by all the node's
 trials, found through an open-addressing hash index, so compiled code reads and
 updates them without Python objects. The slot is part of the key: trials never
-share a row, and one trial's numbers never depend on another's.
+share a row, and one trial's numbers never depend on another's. A finished trial's
+rows are cleared and reused by the trials that follow it, so a node's memory follows
+the trials in flight, not all the trials it has run.
 """
 
 from __future__ import annotations
@@ -17,6 +19,9 @@ UNSEEN = -1.0
 """Q >= 0 always (rewards are non-negative, Assumption 2): a negative value marks an
 entry never updated, which counts as 0."""
 EMPTY = -1  # an index cell with no row, a row with no owner, a state with no policy
+ROWS, FREE, CELLS = 0, 1, 2
+"""What ``QTable.counts`` holds: rows ever allocated, dropped rows waiting to be
+reused, and index cells taken (rows indexed, plus the tombstones of dropped ones)."""
 
 
 class QTable:
@@ -31,36 +36,46 @@ class QTable:
         self.best = np.zeros(capacity)
         self.policy = np.full(capacity, EMPTY, np.int16)
         self.index = np.full(2 * capacity, EMPTY, np.int64)
-        self.used = np.zeros(1, np.int64)  # an array, so compiled code can add rows
+        self.counts = np.zeros(3, np.int64)  # an array, so compiled code can add rows
+        self.free = np.zeros(capacity, np.int64)  # the dropped rows, reused first
         self.entries = np.zeros(slots, np.int64)
         """Per slot, the (state, action) values updated at least once."""
 
     def reserve(self, n: int) -> None:
-        """Room for ``n`` more rows (grows the arrays, keeping the index at most half full)."""
-        capacity, need = len(self.owner), int(self.used[0]) + n
-        if need <= capacity:
+        """Room for ``n`` more rows: grows the arrays if the free rows do not suffice,
+        and rebuilds the index (dropping tombstones) to keep it at most half full."""
+        rows, free, cells = (int(c) for c in self.counts)
+        capacity, need = len(self.owner), rows + max(0, n - free)
+        if need > capacity:
+            new = capacity
+            while new < need:  # capacities stay powers of two, as the index's mask needs
+                new *= 2
+            grow = new - capacity
+            self.keys = np.concatenate((self.keys, np.zeros((grow, self.keys.shape[1]), np.int32)))
+            self.owner = np.concatenate((self.owner, np.full(grow, EMPTY, np.int32)))
+            self.q = np.concatenate((self.q, np.full((grow, self.q.shape[1]), UNSEEN)))
+            self.best = np.concatenate((self.best, np.zeros(grow)))
+            self.policy = np.concatenate((self.policy, np.full(grow, EMPTY, np.int16)))
+            self.free = np.concatenate((self.free, np.zeros(grow, np.int64)))
+        elif cells + n <= capacity:
             return
-        new = capacity
-        while new < need:  # capacities stay powers of two, as the index's mask needs
-            new *= 2
-        grow = new - capacity
-        self.keys = np.concatenate((self.keys, np.zeros((grow, self.keys.shape[1]), np.int32)))
-        self.owner = np.concatenate((self.owner, np.full(grow, EMPTY, np.int32)))
-        self.q = np.concatenate((self.q, np.full((grow, self.q.shape[1]), UNSEEN)))
-        self.best = np.concatenate((self.best, np.zeros(grow)))
-        self.policy = np.concatenate((self.policy, np.full(grow, EMPTY, np.int16)))
         self.index = np.full(2 * len(self.owner), EMPTY, np.int64)
-        rehash(self.index, self.keys, self.owner, int(self.used[0]))
+        self.counts[CELLS] = rehash(self.index, self.keys, self.owner, rows)
 
     def rows_of(self, slot: int) -> np.ndarray:
-        """The rows a slot owns, in the order they were added."""
-        return np.flatnonzero(self.owner[: int(self.used[0])] == slot)
+        """The rows a slot owns, in row order."""
+        return np.flatnonzero(self.owner[: int(self.counts[ROWS])] == slot)
 
     def drop(self, slot: int) -> None:
-        """Forget a slot's rows. They stay allocated, owned by no one, and their index
-        cells stay as tombstones (no key matches a row without an owner) until the
-        next growth rehashes the index."""
-        self.owner[self.rows_of(slot)] = EMPTY
+        """Forget a slot's rows: they go, cleared, to the free list that :func:`add`
+        takes from, and their index cells stay as tombstones (no key matches a row of
+        another owner) until :meth:`reserve` rebuilds the index."""
+        rows = self.rows_of(slot)
+        self.owner[rows] = EMPTY
+        self.q[rows], self.best[rows], self.policy[rows] = UNSEEN, 0.0, EMPTY
+        free = int(self.counts[FREE])
+        self.free[free : free + len(rows)] = rows
+        self.counts[FREE] += len(rows)
         self.entries[slot] = 0
 
     def export(self, slot: int) -> dict:
@@ -75,7 +90,9 @@ class QTable:
         self.drop(slot)
         self.reserve(len(data["rows"]))
         for key, (q, best, policy) in data["rows"].items():
-            row = add(self.index, self.keys, self.owner, self.used, slot, np.array(key, np.int32))
+            row = add(
+                self.index, self.keys, self.owner, self.counts, self.free, slot, np.array(key, np.int32)
+            )
             self.q[row], self.best[row], self.policy[row] = q, best, policy
         self.entries[slot] = data["entries"]
 
@@ -130,22 +147,38 @@ def find(index: np.ndarray, keys: np.ndarray, owner: np.ndarray, slot: int, key:
 
 @njit(cache=True, inline="always")
 def add(
-    index: np.ndarray, keys: np.ndarray, owner: np.ndarray, used: np.ndarray, slot: int, key: np.ndarray
+    index: np.ndarray,
+    keys: np.ndarray,
+    owner: np.ndarray,
+    counts: np.ndarray,
+    free: np.ndarray,
+    slot: int,
+    key: np.ndarray,
 ) -> int:
-    """The row of (slot, key), a new one if it has none (room must be reserved)."""
+    """The row of (slot, key), a new one if it has none: a dropped row if any, else
+    the next unused one (room must be reserved)."""
     cell = _probe(index, keys, owner, slot, key)
     if index[cell] == EMPTY:
-        row = used[0]
-        used[0] = row + 1
-        keys[row] = key
+        if counts[FREE]:
+            counts[FREE] -= 1
+            row = free[counts[FREE]]
+        else:
+            row = counts[ROWS]
+            counts[ROWS] = row + 1
+        for j in range(len(key)):
+            keys[row, j] = key[j]
         owner[row] = slot
         index[cell] = row
+        counts[CELLS] += 1
     return index[cell]
 
 
 @njit(cache=True)
-def rehash(index: np.ndarray, keys: np.ndarray, owner: np.ndarray, used: int) -> None:
-    """Index every owned row of the first ``used`` in an empty ``index``."""
-    for row in range(used):
+def rehash(index: np.ndarray, keys: np.ndarray, owner: np.ndarray, rows: int) -> int:
+    """Index every owned row of the first ``rows`` in an empty ``index``; return how many."""
+    cells = 0
+    for row in range(rows):
         if owner[row] != EMPTY:
             index[_probe(index, keys, owner, owner[row], keys[row])] = row
+            cells += 1
+    return cells
