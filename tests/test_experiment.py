@@ -1,11 +1,12 @@
 """moomdp experiment: chunks, resumption, merged results and reports."""
 
 import json
+from pathlib import Path
 
 from conftest import moomdp
 
 from moomdp.config import RunConfig
-from moomdp.experiment import chunks
+from moomdp.experiment import chunks, next_chunk
 from moomdp.launch import run_loopback
 from moomdp.results import read_results
 
@@ -29,6 +30,15 @@ ARGS = [
 def test_chunks_cover_the_trials_once():
     parts = chunks(RunConfig(trials=5, first_trial=2), 2)
     assert [(p.first_trial, p.trials) for p in parts] == [(2, 2), (4, 2), (6, 1)]
+
+
+def test_two_maql_chunks_never_run_at_once():
+    maql, dooq = RunConfig(algorithm="maql"), RunConfig(algorithm="dooq")
+    todo = [(maql, Path("m1")), (maql, Path("m2")), (dooq, Path("d1"))]
+    assert next_chunk(todo, []) == 0
+    assert next_chunk(todo, [dooq]) == 0
+    assert next_chunk(todo, [maql]) == 2  # the DOO-Q chunk goes beside it
+    assert next_chunk(todo[:2], [maql]) is None  # the second MAQL chunk waits
 
 
 def test_a_chunk_gives_the_rows_of_those_trials_in_a_whole_run():
