@@ -112,7 +112,7 @@ def gather(
         out_u4[0, i], out_u4[1, i], out_u4[2, i] = s + first, episode[s], step[s]
         out_u1[0, i], out_u1[1, i] = evaluation[s], done[s]
         out_reward[i] = reward[s]
-        for o in range(miners.shape[1]):  # element by element: no row views, see agent.py
+        for o in range(miners.shape[1]):  # element by element: no row views, see agent.kappa
             out_miners[i, o] = miners[s, o]
         for o in range(gold.shape[1]):
             out_gold[i, o] = gold[s, o]

@@ -47,8 +47,7 @@ def generator_of(mt: np.ndarray, pos: np.ndarray, i: int) -> random.Random:
 @njit(cache=True, inline="always")
 def next32(mt: np.ndarray, pos: np.ndarray, i: int) -> np.uint32:
     """The next 32-bit output of stream ``i`` (CPython's ``genrand_uint32``)."""
-    # mt[i, j], never a row view mt[i]: each view costs compiled code two atomic
-    # reference count updates, which were a quarter of an agent's time
+    # mt[i, j], never the row view mt[i] (see the note above agent.kappa)
     k = pos[i]
     if k >= N:
         for j in range(N):

@@ -25,7 +25,7 @@ def max_value(q: np.ndarray, row: int) -> float:
     """max_a Q(row, a), 0 for a state never updated."""
     best = 0.0
     if row != EMPTY:
-        for a in range(q.shape[1]):  # not q[row]: a view costs atomic reference counting
+        for a in range(q.shape[1]):  # not the row view q[row]: see agent.kappa
             best = max(best, q[row, a])
     return best
 

@@ -116,7 +116,7 @@ def _hash(slot: int, key: np.ndarray) -> np.uint64:
 
 @njit(cache=True, inline="always")
 def _is_key(keys: np.ndarray, row: int, key: np.ndarray) -> bool:
-    # element by element: a row view keys[row] would cost atomic reference counting
+    # element by element, not the row view keys[row] (see the note above agent.kappa)
     for j in range(len(key)):
         if keys[row, j] != key[j]:
             return False
