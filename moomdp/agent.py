@@ -57,7 +57,8 @@ class LearningAgent:
         slots = config.trials
         joint = config.algorithm == "maql"
         table_actions = spec.n_actions**spec.miners if joint else role.n_actions
-        self.table = QTable(spec.miners + spec.gold, table_actions, slots)
+        # MAQL's rows are sparse: a state sees a handful of its 125 joint actions
+        self.table = QTable(spec.miners + spec.gold, table_actions, slots, sparse=joint)
         self.mt, self.pos = mt19937.streams(slots)
         self.track = np.zeros((slots, 5), np.int64)
         self.released = np.zeros(slots, np.bool_)
@@ -72,6 +73,8 @@ class LearningAgent:
                 spec.n_actions ** (spec.miners - 1 - role.view) if joint else 1,  # its place in u
                 spec.n_actions if joint else 0,  # the radix of a joint action's index
                 *(len(codec.values[name]) for name in KEY_CLASSES),  # the codes of each class
+                joint,  # the table is sparse
+                table_actions,
             ],
             np.int64,
         )
@@ -130,6 +133,7 @@ class LearningAgent:
             np.zeros((0, 0), np.uint8) if joint is None else joint,
             self.first, self.ticks, self.released, self.track, self.mt, self.pos,
             t.keys, t.owner, t.q, t.best, t.policy, t.index, t.counts, t.free, t.entries,
+            t.head, t.links, t.values, t.free_entries,
             self.ints, self.floats, actions, sizes,
         )  # fmt: skip
         return FAULTS[fault % N_FAULTS], actions, sizes
@@ -144,7 +148,7 @@ class LearningAgent:
     def value(self, slot: int, key: tuple[int, ...], action: int) -> float:
         """Q(s, a) in one trial (0 if never updated), for inspection."""
         row = self.table.lookup(slot, key)
-        return 0.0 if row == EMPTY else max(0.0, float(self.table.q[row, action]))
+        return 0.0 if row == EMPTY else max(0.0, self.table.row_values(row)[action])
 
     def snapshot(self, slot: int) -> dict[str, Any]:
         """Between episodes: one trial's table, generator and last episode."""
@@ -203,6 +207,7 @@ def observe_entries(
     trials, episode, step, evaluation, reward, done, miners, gold, joint,
     first, tick, released, track, mt, pos,
     keys, owner, q, best, policy, index, counts, free, entries,
+    head, links, values, free_entries,
     ints, floats, actions, sizes,
 ):  # fmt: skip
     """Check every entry, then learn and act on each; see :meth:`LearningAgent.observe`.
@@ -230,7 +235,7 @@ def observe_entries(
         for o in range(gold.shape[1]):
             if gold[i, o] >= ints[9]:
                 return (i + 1) * n_faults + 6
-    rule, n_moves, place, radix = ints[0], ints[5], ints[6], ints[7]
+    rule, n_moves, place, radix, sparse, n_table = ints[0], ints[5], ints[6], ints[7], ints[10], ints[11]
     gamma, alpha, epsilon = floats[0], floats[1], floats[2]
     key = np.empty(keys.shape[1], np.int32)
     for i in range(len(trials)):
@@ -254,6 +259,13 @@ def observe_entries(
                 if following != EMPTY:
                     target += gamma * best[following]
                 entries[s] += dooq.update(q, best, policy, prev, action, target)
+            elif sparse:
+                target = reward[i]
+                if done[i] != TERMINAL:
+                    target += gamma * qlearning.sparse_max_value(head, links, values, following)
+                entries[s] += qlearning.sparse_update(
+                    head, links, values, counts, free_entries, prev, action, target, alpha
+                )
             else:
                 target = reward[i]
                 if done[i] != TERMINAL:
@@ -270,6 +282,10 @@ def observe_entries(
             )
             if rule == DOOQ_RULE:
                 action = dooq.act(policy, row, learning, epsilon, n_moves, mt, pos, s)
+            elif sparse:
+                action = qlearning.sparse_act(
+                    head, links, values, n_table, row, learning, epsilon, n_moves, place, mt, pos, s
+                )
             else:
                 action = qlearning.act(q, row, learning, epsilon, n_moves, place, mt, pos, s)
             actions[i] = action

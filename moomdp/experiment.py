@@ -2,8 +2,8 @@
 
 The trials of each algorithm run in chunks, each chunk a ``moomdp run`` of its own
 (loopback or distributed) in ``DIR/<algorithm>/trials-<a>-<b>/``, up to ``workers`` at
-once so the trials spread over the cores, but never two chunks of a memory-heavy
-algorithm (:data:`ONE_AT_A_TIME`) at once. A chunk whose results.csv is there with the
+once so the trials spread over the cores, the longest first (:data:`LONGEST_FIRST`) so
+that the last ones to finish are short. A chunk whose results.csv is there with the
 same configuration is not run again, so an interrupted experiment resumes where it
 stopped. Trial i has the same base state and generators in every chunking, so the
 merged results do not depend on the chunk size or the number of workers.
@@ -27,9 +27,10 @@ from moomdp.results import Row, curves, read_results, write_results
 from moomdp.table2 import table2
 
 CHECKPOINTS = (700, 1700, 5000)
-ONE_AT_A_TIME = ("maql",)
-"""Algorithms whose chunks never run side by side: MAQL's rows hold a value per joint
-action (125 for three miners), about 8.6 GB for a 10-trial chunk of the paper's run."""
+LONGEST_FIRST = ("dql", "dooq", "maql", "saql")
+"""The algorithms by the wall time of a chunk of the paper's run, longest first (DQL's
+trials take about 850k steps, DOO-Q's and MAQL's about 330k, SAQL's 590k of cheap
+single moves)."""
 
 CHECKED = """## What was checked
 
@@ -80,13 +81,9 @@ def chunks(config: RunConfig, size: int) -> list[RunConfig]:
     ]
 
 
-def next_chunk(todo: Sequence[tuple[RunConfig, Path]], running: Sequence[RunConfig]) -> int | None:
-    """The index in ``todo`` of the first chunk that may start beside ``running``."""
-    heavy = any(part.algorithm in ONE_AT_A_TIME for part in running)
-    for i, (part, _) in enumerate(todo):
-        if not (heavy and part.algorithm in ONE_AT_A_TIME):
-            return i
-    return None
+def longest_first(todo: Sequence[tuple[RunConfig, Path]]) -> list[tuple[RunConfig, Path]]:
+    """``todo`` in the order to start it: by :data:`LONGEST_FIRST`, then trials."""
+    return sorted(todo, key=lambda item: (LONGEST_FIRST.index(item[0].algorithm), item[0].first_trial))
 
 
 def _done(out: Path, config: RunConfig) -> bool:
@@ -121,18 +118,13 @@ def run_experiment(
                 )
             else:
                 todo.append((part, where))
-    # the heavy chunks first, one after another on one worker while the others share
-    # the rest, so holding them apart costs no wall time
-    todo.sort(key=lambda item: item[0].algorithm not in ONE_AT_A_TIME)
+    todo = longest_first(todo)
     running: list[tuple[subprocess.Popen, RunConfig, Path, float]] = []
     finished = 0
     try:
         while todo or running:
-            while len(running) < workers:
-                i = next_chunk(todo, [part for _, part, _, _ in running])
-                if i is None:
-                    break
-                part, where = todo.pop(i)
+            while todo and len(running) < workers:
+                part, where = todo.pop(0)
                 where.mkdir(parents=True, exist_ok=True)
                 cmd = [
                     sys.executable,

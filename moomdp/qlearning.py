@@ -8,7 +8,7 @@ value stays >= 0. MAQL's table is over joint actions (index ``sum(a_i * q ** (m 
 i))``) and each miner acts on its own part of the greedy joint action.
 
 Like :mod:`moomdp.dooq`, each rule works on one row of a :class:`moomdp.qtable.QTable`
-and is compiled.
+and is compiled; the ``sparse_`` rules are the same on a sparse table's chains.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from moomdp import mt19937
-from moomdp.qtable import EMPTY
+from moomdp.qtable import ACTION, EMPTY, NEXT, chain_entry
 
 
 @njit(cache=True, inline="always")
@@ -68,6 +68,17 @@ def greedy(q: np.ndarray, row: int, mt: np.ndarray, pos: np.ndarray, stream: int
 
 
 @njit(cache=True, inline="always")
+def explore_or(
+    explore: bool, epsilon: float, moves: int, mt: np.ndarray, pos: np.ndarray, stream: int
+) -> int:
+    """A random one of the ``moves`` actions with probability ``epsilon`` when
+    ``explore``, else -1 (act greedily)."""
+    if explore and mt19937.uniform(mt, pos, stream) < epsilon:
+        return mt19937.below(mt, pos, stream, moves)
+    return -1
+
+
+@njit(cache=True, inline="always")
 def act(
     q: np.ndarray,
     row: int,
@@ -82,6 +93,99 @@ def act(
     """Epsilon-greedy when ``explore`` over the ``moves`` actions it sends; the greedy
     action is the table's, ``// place % moves`` (MAQL: its part of a joint action;
     ``place`` is 1 when the table is over its own actions)."""
-    if explore and mt19937.uniform(mt, pos, stream) < epsilon:
-        return mt19937.below(mt, pos, stream, moves)
-    return greedy(q, row, mt, pos, stream) // place % moves
+    action = explore_or(explore, epsilon, moves, mt, pos, stream)
+    return action if action >= 0 else greedy(q, row, mt, pos, stream) // place % moves
+
+
+@njit(cache=True, inline="always")
+def sparse_max_value(head: np.ndarray, links: np.ndarray, values: np.ndarray, row: int) -> float:
+    """:func:`max_value` on a sparse row: the values never updated count as 0."""
+    best = 0.0
+    if row != EMPTY:
+        entry = head[row]
+        while entry != EMPTY:
+            best = max(best, values[entry])
+            entry = links[entry, NEXT]
+    return best
+
+
+@njit(cache=True, inline="always")
+def sparse_update(
+    head: np.ndarray,
+    links: np.ndarray,
+    values: np.ndarray,
+    counts: np.ndarray,
+    free_entries: np.ndarray,
+    row: int,
+    action: int,
+    target: float,
+    alpha: float,
+) -> int:
+    """:func:`update` on a sparse row; return 1 if the entry was new."""
+    entry = chain_entry(head, links, values, counts, free_entries, row, action)
+    old = values[entry]
+    new = 0
+    if old < 0:
+        new = 1
+        old = 0.0
+    values[entry] = old + alpha * (target - old)
+    return new
+
+
+@njit(cache=True, inline="always")
+def sparse_greedy(
+    head: np.ndarray,
+    links: np.ndarray,
+    values: np.ndarray,
+    n: int,
+    row: int,
+    mt: np.ndarray,
+    pos: np.ndarray,
+    stream: int,
+) -> int:
+    """:func:`greedy` on a sparse row of ``n`` actions."""
+    best = sparse_max_value(head, links, values, row)
+    if best == 0.0:  # every action ties, the ones never updated included
+        return 0 if n == 1 else mt19937.below(mt, pos, stream, n)
+    ties = 0
+    first = 0
+    entry = head[row]
+    while entry != EMPTY:
+        if values[entry] == best:
+            if ties == 0:
+                first = links[entry, ACTION]
+            ties += 1
+        entry = links[entry, NEXT]
+    if ties == 1:
+        return first
+    pick = mt19937.below(mt, pos, stream, ties)
+    entry = head[row]
+    while entry != EMPTY:
+        if values[entry] == best:
+            if pick == 0:
+                return links[entry, ACTION]
+            pick -= 1
+        entry = links[entry, NEXT]
+    return first
+
+
+@njit(cache=True, inline="always")
+def sparse_act(
+    head: np.ndarray,
+    links: np.ndarray,
+    values: np.ndarray,
+    n: int,
+    row: int,
+    explore: bool,
+    epsilon: float,
+    moves: int,
+    place: int,
+    mt: np.ndarray,
+    pos: np.ndarray,
+    stream: int,
+) -> int:
+    """:func:`act` on a sparse row of ``n`` actions."""
+    action = explore_or(explore, epsilon, moves, mt, pos, stream)
+    if action >= 0:
+        return action
+    return sparse_greedy(head, links, values, n, row, mt, pos, stream) // place % moves

@@ -8,6 +8,11 @@ updates them without Python objects. The slot is part of the key: trials never
 share a row, and one trial's numbers never depend on another's. A finished trial's
 rows are cleared and reused by the trials that follow it, so a node's memory follows
 the trials in flight, not all the trials it has run.
+
+A sparse table (MAQL's, over 125 joint actions of which a state sees a handful) keeps
+no dense Q(s, .): each row heads a chain of the (action, value) entries updated, in
+action order, drawn from a pool that dropped rows give back to. The rules read both
+layouts with the same arithmetic, so they give the same numbers.
 """
 
 from __future__ import annotations
@@ -19,41 +24,66 @@ UNSEEN = -1.0
 """Q >= 0 always (rewards are non-negative, Assumption 2): a negative value marks an
 entry never updated, which counts as 0."""
 EMPTY = -1  # an index cell with no row, a row with no owner, a state with no policy
-ROWS, FREE, CELLS = 0, 1, 2
+ROWS, FREE, CELLS, ENTRIES, FREE_ENTRIES = range(5)
 """What ``QTable.counts`` holds: rows ever allocated, dropped rows waiting to be
-reused, and index cells taken (rows indexed, plus the tombstones of dropped ones)."""
+reused, index cells taken (rows indexed, plus the tombstones of dropped ones), and a
+sparse table's pool entries ever allocated and freed ones waiting to be reused."""
+ACTION, NEXT = 0, 1
+"""The columns of a sparse table's ``links``: an entry's action and the next entry of
+its row's chain."""
 
 
 class QTable:
-    """Rows over keys of ``width`` codes with ``n_actions`` values, for ``slots`` trials."""
+    """Rows over keys of ``width`` codes with ``n_actions`` values, for ``slots`` trials;
+    ``sparse``: the values in chains of entries instead of dense rows."""
 
-    def __init__(self, width: int, n_actions: int, slots: int, capacity: int = 1024) -> None:
+    def __init__(
+        self, width: int, n_actions: int, slots: int, capacity: int = 1024, sparse: bool = False
+    ) -> None:
         if capacity & (capacity - 1):
             raise ValueError("the capacity must be a power of two")
+        self.n_actions, self.sparse = n_actions, sparse
         self.keys = np.zeros((capacity, width), np.int32)
         self.owner = np.full(capacity, EMPTY, np.int32)
-        self.q = np.full((capacity, n_actions), UNSEEN)
+        self.q = np.full((0 if sparse else capacity, n_actions), UNSEEN)
         self.best = np.zeros(capacity)
         self.policy = np.full(capacity, EMPTY, np.int16)
         self.index = np.full(2 * capacity, EMPTY, np.int64)
-        self.counts = np.zeros(3, np.int64)  # an array, so compiled code can add rows
+        self.counts = np.zeros(5, np.int64)  # an array, so compiled code can add rows
         self.free = np.zeros(capacity, np.int64)  # the dropped rows, reused first
+        # a sparse table's chains: each row's first entry, then per entry (action, next)
+        # and value, and the freed entries, reused first
+        pool = capacity if sparse else 0
+        self.head = np.full(pool, EMPTY, np.int32)
+        self.links = np.zeros((pool, 2), np.int32)
+        self.values = np.zeros(pool)
+        self.free_entries = np.zeros(pool, np.int32)
         self.entries = np.zeros(slots, np.int64)
         """Per slot, the (state, action) values updated at least once."""
 
-    def reserve(self, n: int) -> None:
-        """Room for ``n`` more rows: grows the arrays if the free rows do not suffice,
-        and rebuilds the index (dropping tombstones) to keep it at most half full."""
-        rows, free, cells = (int(c) for c in self.counts)
+    def reserve(self, n: int, entries: int | None = None) -> None:
+        """Room for ``n`` more rows and ``entries`` more values (default ``n``: a tick
+        updates one value per row it touches): grows the arrays if the free rows do
+        not suffice, and rebuilds the index (dropping tombstones) to keep it at most
+        half full."""
+        rows, free, cells, used, freed = (int(c) for c in self.counts)
+        if self.sparse:
+            pool = len(self.values)
+            need = used + max(0, (n if entries is None else entries) - freed)
+            if need > pool:
+                grow = _doubled(pool, need) - pool
+                self.links = np.concatenate((self.links, np.zeros((grow, 2), np.int32)))
+                self.values = np.concatenate((self.values, np.zeros(grow)))
+                self.free_entries = np.concatenate((self.free_entries, np.zeros(grow, np.int32)))
         capacity, need = len(self.owner), rows + max(0, n - free)
         if need > capacity:
-            new = capacity
-            while new < need:  # capacities stay powers of two, as the index's mask needs
-                new *= 2
-            grow = new - capacity
+            grow = _doubled(capacity, need) - capacity
             self.keys = np.concatenate((self.keys, np.zeros((grow, self.keys.shape[1]), np.int32)))
             self.owner = np.concatenate((self.owner, np.full(grow, EMPTY, np.int32)))
-            self.q = np.concatenate((self.q, np.full((grow, self.q.shape[1]), UNSEEN)))
+            if self.sparse:
+                self.head = np.concatenate((self.head, np.full(grow, EMPTY, np.int32)))
+            else:
+                self.q = np.concatenate((self.q, np.full((grow, self.n_actions), UNSEEN)))
             self.best = np.concatenate((self.best, np.zeros(grow)))
             self.policy = np.concatenate((self.policy, np.full(grow, EMPTY, np.int16)))
             self.free = np.concatenate((self.free, np.zeros(grow, np.int64)))
@@ -72,7 +102,11 @@ class QTable:
         another owner) until :meth:`reserve` rebuilds the index."""
         rows = self.rows_of(slot)
         self.owner[rows] = EMPTY
-        self.q[rows], self.best[rows], self.policy[rows] = UNSEEN, 0.0, EMPTY
+        if self.sparse:
+            free_chains(self.head, self.links, self.counts, self.free_entries, rows)
+        else:
+            self.q[rows] = UNSEEN
+        self.best[rows], self.policy[rows] = 0.0, EMPTY
         free = int(self.counts[FREE])
         self.free[free : free + len(rows)] = rows
         self.counts[FREE] += len(rows)
@@ -82,18 +116,39 @@ class QTable:
         """A slot's rows as plain data: key tuple -> (Q(s, .), max, pi)."""
         rows = self.rows_of(slot)
         keys = map(tuple, self.keys[rows].tolist())
-        values = zip(self.q[rows].tolist(), self.best[rows].tolist(), self.policy[rows].tolist())
+        q = map(self.row_values, rows.tolist()) if self.sparse else self.q[rows].tolist()
+        values = zip(q, self.best[rows].tolist(), self.policy[rows].tolist())
         return {"rows": dict(zip(keys, values)), "entries": int(self.entries[slot])}
+
+    def row_values(self, row: int) -> list[float]:
+        """Q(row, .) as a dense list (``UNSEEN`` where never updated)."""
+        if not self.sparse:
+            return self.q[row].tolist()
+        values = [UNSEEN] * self.n_actions
+        entry = int(self.head[row])
+        while entry != EMPTY:
+            values[int(self.links[entry, ACTION])] = float(self.values[entry])
+            entry = int(self.links[entry, NEXT])
+        return values
 
     def load(self, slot: int, data: dict) -> None:
         """Replace a slot's rows with an :meth:`export`."""
         self.drop(slot)
-        self.reserve(len(data["rows"]))
+        self.reserve(len(data["rows"]), sum(v >= 0 for q, _, _ in data["rows"].values() for v in q))
         for key, (q, best, policy) in data["rows"].items():
             row = add(
                 self.index, self.keys, self.owner, self.counts, self.free, slot, np.array(key, np.int32)
             )
-            self.q[row], self.best[row], self.policy[row] = q, best, policy
+            if self.sparse:
+                for action, value in enumerate(q):
+                    if value >= 0:
+                        entry = chain_entry(
+                            self.head, self.links, self.values, self.counts, self.free_entries, row, action
+                        )
+                        self.values[entry] = value
+            else:
+                self.q[row] = q
+            self.best[row], self.policy[row] = best, policy
         self.entries[slot] = data["entries"]
 
     def lookup(self, slot: int, key: tuple[int, ...]) -> int:
@@ -101,9 +156,20 @@ class QTable:
         return find(self.index, self.keys, self.owner, slot, np.array(key, np.int32))
 
     def memory_bytes(self, slot: int) -> int:
-        """Bytes a slot's rows take: key, owner, values, max, policy and two index cells each."""
-        per_row = self.keys[0].nbytes + 4 + self.q[0].nbytes + 8 + 2 + 2 * 8
-        return len(self.rows_of(slot)) * per_row
+        """Bytes a slot's rows take: key, owner, values, max, policy and two index cells
+        each; a sparse row its chain's head and, per entry, links, value and free cell."""
+        common = self.keys[0].nbytes + 4 + 8 + 2 + 2 * 8
+        if self.sparse:
+            return len(self.rows_of(slot)) * (common + 4) + int(self.entries[slot]) * (8 + 8 + 4)
+        return len(self.rows_of(slot)) * (common + self.q[0].nbytes)
+
+
+def _doubled(capacity: int, need: int) -> int:
+    """The smallest power-of-two multiple of ``capacity`` that holds ``need``: the
+    index's mask needs powers of two."""
+    while capacity < need:
+        capacity *= 2
+    return capacity
 
 
 @njit(cache=True, inline="always")
@@ -182,3 +248,52 @@ def rehash(index: np.ndarray, keys: np.ndarray, owner: np.ndarray, rows: int) ->
             index[_probe(index, keys, owner, owner[row], keys[row])] = row
             cells += 1
     return cells
+
+
+@njit(cache=True, inline="always")
+def chain_entry(
+    head: np.ndarray,
+    links: np.ndarray,
+    values: np.ndarray,
+    counts: np.ndarray,
+    free_entries: np.ndarray,
+    row: int,
+    action: int,
+) -> int:
+    """The entry of ``action`` in a sparse ``row``, a new one (value ``UNSEEN``) if it
+    has none, linked in action order (room must be reserved)."""
+    before = EMPTY
+    entry = head[row]
+    while entry != EMPTY and links[entry, ACTION] < action:
+        before = entry
+        entry = links[entry, NEXT]
+    if entry != EMPTY and links[entry, ACTION] == action:
+        return entry
+    if counts[FREE_ENTRIES]:
+        counts[FREE_ENTRIES] -= 1
+        new = free_entries[counts[FREE_ENTRIES]]
+    else:
+        new = counts[ENTRIES]
+        counts[ENTRIES] = new + 1
+    links[new, ACTION] = action
+    links[new, NEXT] = entry
+    values[new] = UNSEEN
+    if before == EMPTY:
+        head[row] = new
+    else:
+        links[before, NEXT] = new
+    return new
+
+
+@njit(cache=True)
+def free_chains(
+    head: np.ndarray, links: np.ndarray, counts: np.ndarray, free_entries: np.ndarray, rows: np.ndarray
+) -> None:
+    """Give the entries of ``rows`` back to the pool and empty their chains."""
+    for row in rows:
+        entry = head[row]
+        while entry != EMPTY:
+            free_entries[counts[FREE_ENTRIES]] = entry
+            counts[FREE_ENTRIES] += 1
+            entry = links[entry, NEXT]
+        head[row] = EMPTY

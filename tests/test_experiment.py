@@ -6,7 +6,7 @@ from pathlib import Path
 from conftest import moomdp
 
 from moomdp.config import RunConfig
-from moomdp.experiment import chunks, next_chunk
+from moomdp.experiment import chunks, longest_first
 from moomdp.launch import run_loopback
 from moomdp.results import read_results
 
@@ -32,13 +32,14 @@ def test_chunks_cover_the_trials_once():
     assert [(p.first_trial, p.trials) for p in parts] == [(2, 2), (4, 2), (6, 1)]
 
 
-def test_two_maql_chunks_never_run_at_once():
-    maql, dooq = RunConfig(algorithm="maql"), RunConfig(algorithm="dooq")
-    todo = [(maql, Path("m1")), (maql, Path("m2")), (dooq, Path("d1"))]
-    assert next_chunk(todo, []) == 0
-    assert next_chunk(todo, [dooq]) == 0
-    assert next_chunk(todo, [maql]) == 2  # the DOO-Q chunk goes beside it
-    assert next_chunk(todo[:2], [maql]) is None  # the second MAQL chunk waits
+def test_the_longest_chunks_start_first_in_trial_order():
+    todo = [
+        (RunConfig(algorithm=alg, first_trial=first), Path(f"{alg}{first}"))
+        for alg in ("saql", "maql", "dql", "dooq")
+        for first in (10, 0)
+    ]
+    order = [str(where) for _, where in longest_first(todo)]
+    assert order == ["dql0", "dql10", "dooq0", "dooq10", "maql0", "maql10", "saql0", "saql10"]
 
 
 def test_a_chunk_gives_the_rows_of_those_trials_in_a_whole_run():

@@ -1,8 +1,11 @@
 """The Q-table rows: every key finds its own row, across growth, drops and trials."""
 
+import random
+
 import numpy as np
 
-from moomdp.qtable import EMPTY, QTable
+from moomdp import mt19937, qlearning
+from moomdp.qtable import EMPTY, ENTRIES, FREE_ENTRIES, QTable, add
 
 
 def test_rows_are_found_again_after_growing_far_past_the_capacity():
@@ -34,3 +37,56 @@ def test_rows_of_a_dropped_trial_are_reused_cleared_without_growing_or_filling_t
     assert [table.q[table.lookup(0, k)].tolist() for k in keys[:4]] == [[9.0, 8.0]] * 4
     fresh = table.free[table.counts[1] - 1]  # the next row add hands out: cleared
     assert table.q[fresh].tolist() == [-1.0, -1.0] and table.best[fresh] == 0 and table.policy[fresh] == EMPTY
+
+
+def _rows(table, n):
+    table.reserve(n, 1000)
+    return [
+        add(table.index, table.keys, table.owner, table.counts, table.free, 0, np.array([r], np.int32))
+        for r in range(n)
+    ]
+
+
+def test_sparse_rows_give_the_numbers_and_draws_of_dense_rows():
+    n_actions = 125
+    dense, sparse = (QTable(1, n_actions, slots=1, capacity=8, sparse=s) for s in (False, True))
+    (rows,) = {tuple(_rows(t, 4)) for t in (dense, sparse)}
+    streams = [mt19937.streams(1) for _ in range(2)]
+    for mt, pos in streams:
+        mt19937.load(mt, pos, 0, random.Random(7).getstate())
+    rng = random.Random(3)
+    picks = []
+    for _ in range(600):
+        row, action = rng.choice(rows), rng.randrange(n_actions)
+        target = rng.choice([0.0, 5.0])  # equal targets from 0 make equal values: ties
+        new = qlearning.update(dense.q, row, action, target, 0.2)
+        chains = sparse.head, sparse.links, sparse.values
+        assert new == qlearning.sparse_update(
+            *chains, sparse.counts, sparse.free_entries, row, action, target, 0.2
+        )
+        assert sparse.row_values(row) == dense.row_values(row)
+        probe = rng.choice(rows)
+        best = qlearning.max_value(dense.q, probe)
+        assert best == qlearning.sparse_max_value(*chains, probe)
+        (mt, pos), (smt, spos) = streams
+        pick = qlearning.greedy(dense.q, probe, mt, pos, 0)
+        assert pick == qlearning.sparse_greedy(*chains, n_actions, probe, smt, spos, 0)
+        picks.append((best > 0, pick))
+    assert np.array_equal(streams[0][0], streams[1][0]) and streams[0][1][0] == streams[1][1][0]
+    assert {b for b, _ in picks} == {True, False} and len({p for _, p in picks}) > 20
+    assert sparse.export(0) == dense.export(0)
+
+
+def test_a_dropped_sparse_trial_gives_its_entries_back():
+    table = QTable(1, 125, slots=2, capacity=8, sparse=True)
+    for _ in range(5):
+        rows = _rows(table, 4)
+        pool = table.head, table.links, table.values, table.counts, table.free_entries  # after growing
+        for row in rows:
+            for action in (3, 1, 2):  # chains stay in action order
+                qlearning.sparse_update(*pool, row, action, 1.0, 0.5)
+        assert table.row_values(rows[0])[:5] == [-1.0, 0.5, 0.5, 0.5, -1.0]
+        assert table.counts[ENTRIES] == 12 and table.counts[FREE_ENTRIES] == 0
+        table.drop(0)
+        assert table.counts[FREE_ENTRIES] == 12 and all(table.head[r] == EMPTY for r in rows)
+    assert len(table.values) == 1024  # the pool never grew past its first capacity
