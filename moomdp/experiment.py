@@ -62,12 +62,12 @@ the SAQL and MAQL gaps remain unexplained.
 DOO-Q, whose update and tie-breaking GOLDMINE.md states exactly, lies on the original's
 curve. DQL has the same rules; its steps agree with the original at every checkpoint.
 Its discounted return at episode 5000 lies above the original's interval (seed 0, 70
-trials: 159.7 ± 21.3 against 120.0 ± 18.6), the two intervals just touching. The
-preset is the likely cause: the original ran DQL with a sixth action, noop, and 3
-inner walls. Trials 0-19 with `--preset bracis2016` reach 128.4 ± 45.3 at episode
-5000, against 156.3 ± 44.4 for the same trials with the paper's preset. The paired
-difference is -27.9 (sd 82, so 1.5 standard errors): suggestive, not conclusive.
-Settling it needs the 70-trial `bracis2016` run.
+trials: 159.7 ± 21.3 against 120.0 ± 18.6), the two intervals just touching. Most of
+that gap is the preset: the original ran DQL with a sixth action, noop, and 3 inner
+walls. The same 70 trials with `--preset bracis2016` reach 139.2 ± 21.4 at episode
+5000, an interval that overlaps the original's (120.0 ± 18.6). The paired difference
+from the paper's preset is -20.5 ± 16.7 (95% CI; t = -2.45), and -21.9 ± 18.3 at
+episode 1700.
 """
 
 
