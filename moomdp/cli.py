@@ -70,6 +70,17 @@ def _add_bus(p: argparse.ArgumentParser, run_id: bool = True) -> None:
         "--listen", action="append", default=[], metavar="ENDPOINT", help="Zenoh endpoint to listen on"
     )
     p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 config (TLS, auth, a remote router)")
+    _add_spin(p)
+
+
+def _add_spin(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--spin-ms",
+        type=float,
+        metavar="MS",
+        help="while messages flow, poll this long for the next one before sleeping: faster "
+        "lockstep steps for some CPU; 0 sleeps at once (default: 2)",
+    )
 
 
 def _add_timeout(p: argparse.ArgumentParser, default: float) -> None:
@@ -90,6 +101,7 @@ def parser() -> argparse.ArgumentParser:
     _add_experiment(run)
     run.add_argument("--loopback", action="store_true", help="all components in this process, no network")
     _add_timeout(run, 60.0)
+    _add_spin(run)
 
     exp = sub.add_parser("experiment", help="the paper's comparison: several algorithms on the same states")
     _add_experiment(exp)
@@ -104,6 +116,7 @@ def parser() -> argparse.ArgumentParser:
         "--workers", type=int, default=2, help="runs at once, for the cores (default: %(default)s)"
     )
     _add_timeout(exp, 60.0)
+    _add_spin(exp)
     exp.set_defaults(trials=70, episodes=5000, time_limit=5000.0, out=Path("moomdp-experiment"))
 
     router = sub.add_parser("router", help="a Zenoh router for the components to meet at")
@@ -159,27 +172,51 @@ def config_flags(config: RunConfig) -> list[str]:
     return [a for flag, (name, *_) in EXPERIMENT_FLAGS.items() for a in (flag, str(getattr(config, name)))]
 
 
+def _spin(args: argparse.Namespace) -> float | None:
+    """``--spin-ms`` in seconds, None if not given.
+
+    Raises:
+        ConfigError: it is negative.
+    """
+    if args.spin_ms is not None and args.spin_ms < 0:
+        raise ConfigError(f"--spin-ms must be at least 0, not {args.spin_ms:g}")
+    return None if args.spin_ms is None else args.spin_ms / 1000
+
+
+def _spin_flags(args: argparse.Namespace) -> list[str]:
+    """``--spin-ms`` as given, for the processes a command starts."""
+    return [] if _spin(args) is None else ["--spin-ms", str(args.spin_ms)]
+
+
 def _open_bus(args: argparse.Namespace, mode: str = "client"):
-    from moomdp.zenoh_bus import DEFAULT_ENDPOINT, ZenohBus, zenoh_config
+    from moomdp.zenoh_bus import DEFAULT_ENDPOINT, SPIN, ZenohBus, zenoh_config
 
     connect = args.connect or ([] if args.zenoh_config or mode == "router" else [DEFAULT_ENDPOINT])
     listen = args.listen or ([DEFAULT_ENDPOINT] if mode == "router" and not args.zenoh_config else [])
-    return lambda: ZenohBus(zenoh_config(mode, connect, listen, args.zenoh_config))
+    spin = _spin(args)
+    return lambda: ZenohBus(
+        zenoh_config(mode, connect, listen, args.zenoh_config), SPIN if spin is None else spin
+    )
 
 
 def _report(rows, config: RunConfig, out: Path) -> None:
     from moomdp.results import curves
 
-    last = {
-        m: curves(rows, m)[config.algorithm][-1] for m in ("discounted_return", "steps", "qtable_entries")
-    }
-    ep = last["steps"][0]
-    print(
-        f"{config.algorithm} after {ep} episodes, {last['steps'][3]} trials (mean ± 95% CI): "
-        f"discounted return {last['discounted_return'][1]:.1f} ± {last['discounted_return'][2]:.1f}, "
-        f"steps {last['steps'][1]:.1f} ± {last['steps'][2]:.1f}, "
-        f"Q-table entries {last['qtable_entries'][1]:.0f}"
-    )
+    if rows:
+        last = {
+            m: curves(rows, m)[config.algorithm][-1] for m in ("discounted_return", "steps", "qtable_entries")
+        }
+        print(
+            f"{config.algorithm} after {last['steps'][0]} episodes, {last['steps'][3]} trials "
+            f"(mean ± 95% CI): discounted return {last['discounted_return'][1]:.1f} ± "
+            f"{last['discounted_return'][2]:.1f}, steps {last['steps'][1]:.1f} ± {last['steps'][2]:.1f}, "
+            f"Q-table entries {last['qtable_entries'][1]:.0f}"
+        )
+    else:
+        print(
+            f"no evaluation episode ran: the first comes after --eval-every {config.eval_every} "
+            f"learning episodes, and the run had {config.episodes}"
+        )
     summary = json.loads((out / "summary.json").read_text())
     print(f"{summary['env_steps']} environment steps at {summary['env_steps_per_second']} steps/s")
     print(f"wrote results.csv, config.json, summary.json and learning_curves.png in {out}/")
@@ -208,7 +245,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
         from moomdp.launch import run_processes
         from moomdp.results import read_results
 
-        run_processes(config, args.out, args.timeout)
+        run_processes(config, args.out, args.timeout, bus_flags=_spin_flags(args))
         rows = read_results(args.out / "results.csv")
     _report(rows, config, args.out)
 
@@ -223,9 +260,8 @@ def _cmd_experiment(args: argparse.Namespace) -> None:
         raise ConfigError(f"unknown algorithms {', '.join(unknown)} (choose from {', '.join(ALGORITHMS)})")
     if args.chunk < 1 or args.workers < 1:
         raise ConfigError("chunk and workers must be at least 1")
-    run_experiment(
-        base, algorithms, args.out, args.loopback, args.chunk, args.workers, ["--timeout", str(args.timeout)]
-    )
+    flags = ["--timeout", str(args.timeout), *_spin_flags(args)]
+    run_experiment(base, algorithms, args.out, args.loopback, args.chunk, args.workers, flags)
     reports = "results.csv, figure2_discounted_return.png, figure3_steps.png, table2.md, summary.md"
     print(f"wrote {reports} in {args.out}/")
 

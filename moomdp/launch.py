@@ -9,7 +9,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -102,10 +102,12 @@ def run_processes(
     out: Path,
     timeout: float,
     started: Callable[[dict[str, subprocess.Popen]], None] | None = None,
+    bus_flags: Sequence[str] = (),
 ) -> None:
     """Start a router, the env server, one agent per miner and the orchestrator as
     separate processes on 127.0.0.1; wait for the orchestrator; stop them all.
-    ``started`` gets the processes by name once all are running (for measurements).
+    ``started`` gets the processes by name once all are running (for measurements);
+    ``bus_flags`` go to every component (``--spin-ms``).
 
     Raises:
         RunError: a process failed (named), or a wait timed out.
@@ -114,7 +116,7 @@ def run_processes(
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     cli = [sys.executable, "-m", "moomdp"]
-    bus_args = ["--run-id", config.run_id, "--connect", endpoint, "--timeout", str(timeout)]
+    bus_args = ["--run-id", config.run_id, "--connect", endpoint, "--timeout", str(timeout), *bus_flags]
     state = ["--state-dir", str(out / "state")]
     procs: dict[str, subprocess.Popen] = {}
     try:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import queue
+import time
 from collections.abc import Sequence
 
 import zenoh
@@ -10,6 +12,11 @@ import zenoh
 from moomdp.bus import Bus, Handler, Token, TokenHandler
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+SPIN = 0.002
+"""Seconds a bus that has just run handlers polls for the next sample before it sleeps.
+A lockstep step wakes every process several times; on a virtual machine a core that
+went idle takes a few hundred microseconds to wake, and polling (yielding the core to
+any thread that can run) keeps it awake between the messages of a step."""
 MAX_QUEUED = 100_000
 """Samples waiting for dispatch before new ones are dropped. Lockstep traffic keeps a
 handful in flight, so only a flood gets here; it then costs dropped samples (counted
@@ -56,9 +63,10 @@ def _json_list(items: Sequence[str]) -> str:
 
 
 class ZenohBus(Bus):
-    """A Zenoh session; callbacks only enqueue, handlers run in :meth:`dispatch`."""
+    """A Zenoh session; callbacks only enqueue, handlers run in :meth:`dispatch`, which
+    polls for up to ``spin`` seconds after a busy dispatch before it sleeps."""
 
-    def __init__(self, config: zenoh.Config) -> None:
+    def __init__(self, config: zenoh.Config, spin: float = SPIN) -> None:
         zenoh.init_log_from_env_or("error")
         try:
             self._session = zenoh.open(config)
@@ -68,6 +76,8 @@ class ZenohBus(Bus):
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._declared: list = []
         self.dropped = 0
+        self.spin = spin
+        self._busy = False  # the last dispatch ran handlers: traffic is flowing
 
     def publish(self, key: str, payload: bytes) -> None:
         pub = self._publishers.get(key)
@@ -109,10 +119,13 @@ class ZenohBus(Bus):
         )
 
     def dispatch(self, timeout: float) -> int:
-        try:
-            item = self._queue.get(timeout=timeout)
-        except queue.Empty:
-            return 0
+        item = self._spin() if self._busy else None
+        if item is None:
+            try:
+                item = self._queue.get(timeout=timeout)
+            except queue.Empty:
+                self._busy = False
+                return 0
         ran = 0
         while True:
             handler, key, arg = item
@@ -121,7 +134,18 @@ class ZenohBus(Bus):
             try:
                 item = self._queue.get_nowait()
             except queue.Empty:
+                self._busy = True
                 return ran
+
+    def _spin(self) -> tuple | None:
+        """The next delivery if one comes within ``spin`` seconds, else None."""
+        end = time.perf_counter() + self.spin
+        while time.perf_counter() < end:
+            try:
+                return self._queue.get_nowait()
+            except queue.Empty:
+                os.sched_yield()
+        return None
 
     def close(self) -> None:
         for entity in reversed(self._declared):

@@ -23,6 +23,21 @@ def test_out_of_range_value():
     assert one_line_error(done, done.stderr) == "moomdp run: error: trials must be at least 1"
 
 
+def test_negative_spin():
+    done = moomdp("agent", "--agent", "miner-0", "--spin-ms", "-1")
+    assert done.returncode == 1
+    assert one_line_error(done, done.stderr) == "moomdp agent: error: --spin-ms must be at least 0, not -1"
+
+
+def test_a_run_too_short_to_evaluate_says_so(tmp_path):
+    done = moomdp(
+        "run", "--loopback", "--trials", "1", "--episodes", "3", "--eval-every", "5", "--out", str(tmp_path)
+    )
+    assert done.returncode == 0, done.stderr
+    assert "no evaluation episode ran: the first comes after --eval-every 5" in done.stdout
+    assert (tmp_path / "results.csv").read_text().count("\n") == 1  # the header alone
+
+
 def test_unreachable_endpoint():
     done = moomdp("agent", "--agent", "miner-0", "--connect", f"tcp/127.0.0.1:{free_port()}", timeout=60)
     assert done.returncode == 1
