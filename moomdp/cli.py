@@ -79,7 +79,7 @@ def _add_spin(p: argparse.ArgumentParser) -> None:
         type=float,
         metavar="MS",
         help="while messages flow, poll this long for the next one before sleeping: faster "
-        "lockstep steps for some CPU; 0 sleeps at once (default: 2)",
+        "lockstep steps for some CPU; 0 sleeps at once (default: 2; watch: 0)",
     )
 
 
@@ -188,15 +188,17 @@ def _spin_flags(args: argparse.Namespace) -> list[str]:
     return [] if _spin(args) is None else ["--spin-ms", str(args.spin_ms)]
 
 
-def _open_bus(args: argparse.Namespace, mode: str = "client"):
+def _open_bus(args: argparse.Namespace, mode: str = "client", lockstep: bool = True):
+    """A bus factory from the command's flags; one outside the lockstep (a viewer) does
+    not poll unless told to."""
     from moomdp.zenoh_bus import DEFAULT_ENDPOINT, SPIN, ZenohBus, zenoh_config
 
     connect = args.connect or ([] if args.zenoh_config or mode == "router" else [DEFAULT_ENDPOINT])
     listen = args.listen or ([DEFAULT_ENDPOINT] if mode == "router" and not args.zenoh_config else [])
     spin = _spin(args)
-    return lambda: ZenohBus(
-        zenoh_config(mode, connect, listen, args.zenoh_config), SPIN if spin is None else spin
-    )
+    if spin is None:
+        spin = SPIN if lockstep else 0.0
+    return lambda: ZenohBus(zenoh_config(mode, connect, listen, args.zenoh_config), spin)
 
 
 def _report(rows, config: RunConfig, out: Path) -> None:
@@ -324,7 +326,7 @@ def _cmd_router(args: argparse.Namespace) -> None:
 def _cmd_watch(args: argparse.Namespace) -> None:
     from moomdp.watch import watch
 
-    watch(_open_bus(args), args.run_id, args.trial)
+    watch(_open_bus(args, lockstep=False), args.run_id, args.trial)
 
 
 def _cmd_plot(args: argparse.Namespace) -> None:
