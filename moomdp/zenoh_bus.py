@@ -119,10 +119,11 @@ class ZenohBus(Bus):
         )
 
     def dispatch(self, timeout: float) -> int:
-        item = self._spin() if self._busy else None
+        start = time.perf_counter()
+        item = self._spin(start + min(self.spin, timeout)) if self._busy else None
         if item is None:
             try:
-                item = self._queue.get(timeout=timeout)
+                item = self._queue.get(timeout=max(0.0, start + timeout - time.perf_counter()))
             except queue.Empty:
                 self._busy = False
                 return 0
@@ -137,10 +138,9 @@ class ZenohBus(Bus):
                 self._busy = True
                 return ran
 
-    def _spin(self) -> tuple | None:
-        """The next delivery if one comes within ``spin`` seconds, else None."""
-        end = time.perf_counter() + self.spin
-        while time.perf_counter() < end:
+    def _spin(self, until: float) -> tuple | None:
+        """The next delivery if one comes before ``until`` (``perf_counter``), else None."""
+        while time.perf_counter() < until:
             try:
                 return self._queue.get_nowait()
             except queue.Empty:
