@@ -38,6 +38,8 @@ EXPERIMENT_FLAGS = {
 }
 CHOICES = {"--algorithm": ALGORITHMS, "--preset": PRESETS}
 DEFAULT_OUT = "moomdp-out"
+ROUTER_CLOSE_GRACE = 3.0
+"""Seconds a stopping router waits for its Zenoh session to close before it exits."""
 
 
 def _add_experiment(p: argparse.ArgumentParser) -> None:
@@ -311,6 +313,7 @@ def _cmd_agent(args: argparse.Namespace) -> None:
 
 
 def _cmd_router(args: argparse.Namespace) -> None:
+    import os
     import signal
     import threading
 
@@ -320,6 +323,11 @@ def _cmd_router(args: argparse.Namespace) -> None:
     try:
         stop.wait()
     finally:
+        # Zenoh's close can hang on a TLS link being torn down (about 1 run in 8 of
+        # test_security's TLS test): a router told to stop must stop all the same.
+        quit_anyway = threading.Timer(ROUTER_CLOSE_GRACE, os._exit, (0,))
+        quit_anyway.daemon = True
+        quit_anyway.start()
         bus.close()
 
 
