@@ -34,12 +34,16 @@ def max_value(q: np.ndarray, row: int) -> float:
 def update(q: np.ndarray, row: int, action: int, target: float, alpha: float) -> int:
     """One backup of Q(row, action) towards ``target``; return 1 if the entry was new."""
     old = q[row, action]
-    new = 0
+    q[row, action] = backup(old, target, alpha)
+    return 1 if old < 0 else 0
+
+
+@njit(cache=True, inline="always")
+def backup(old: float, target: float, alpha: float) -> float:
+    """``old`` moved towards ``target`` by ``alpha``; an ``old`` never updated counts as 0."""
     if old < 0:
-        new = 1
         old = 0.0
-    q[row, action] = old + alpha * (target - old)
-    return new
+    return old + alpha * (target - old)
 
 
 @njit(cache=True, inline="always")
@@ -124,12 +128,8 @@ def sparse_update(
     """:func:`update` on a sparse row; return 1 if the entry was new."""
     entry = chain_entry(head, links, values, counts, free_entries, row, action)
     old = values[entry]
-    new = 0
-    if old < 0:
-        new = 1
-        old = 0.0
-    values[entry] = old + alpha * (target - old)
-    return new
+    values[entry] = backup(old, target, alpha)
+    return 1 if old < 0 else 0
 
 
 @njit(cache=True, inline="always")

@@ -212,6 +212,18 @@ def find(index: np.ndarray, keys: np.ndarray, owner: np.ndarray, slot: int, key:
 
 
 @njit(cache=True, inline="always")
+def _take(counts: np.ndarray, free: np.ndarray, n_free: int, n_used: int) -> int:
+    """The last of the ``counts[n_free]`` freed places in ``free`` if any, else the next
+    place never used (``counts[n_used]``)."""
+    if counts[n_free]:
+        counts[n_free] -= 1
+        return free[counts[n_free]]
+    taken = counts[n_used]
+    counts[n_used] = taken + 1
+    return taken
+
+
+@njit(cache=True, inline="always")
 def add(
     index: np.ndarray,
     keys: np.ndarray,
@@ -225,12 +237,7 @@ def add(
     the next unused one (room must be reserved)."""
     cell = _probe(index, keys, owner, slot, key)
     if index[cell] == EMPTY:
-        if counts[FREE]:
-            counts[FREE] -= 1
-            row = free[counts[FREE]]
-        else:
-            row = counts[ROWS]
-            counts[ROWS] = row + 1
+        row = _take(counts, free, FREE, ROWS)
         for j in range(len(key)):
             keys[row, j] = key[j]
         owner[row] = slot
@@ -269,12 +276,7 @@ def chain_entry(
         entry = links[entry, NEXT]
     if entry != EMPTY and links[entry, ACTION] == action:
         return entry
-    if counts[FREE_ENTRIES]:
-        counts[FREE_ENTRIES] -= 1
-        new = free_entries[counts[FREE_ENTRIES]]
-    else:
-        new = counts[ENTRIES]
-        counts[ENTRIES] = new + 1
+    new = _take(counts, free_entries, FREE_ENTRIES, ENTRIES)
     links[new, ACTION] = action
     links[new, NEXT] = entry
     values[new] = UNSEEN
