@@ -10,8 +10,9 @@
    distributed / loopback ratio: the median of rounds that alternate the two modes,
    since a shared machine's load changes within minutes;
 4. the peak memory of every process of a distributed 5000-episode DOO-Q trial: RSS,
-   and PSS and private (USS), as RSS counts every shared library page in full
-   (LLVM's alone is about 70 MiB, shared by every process that compiles kernels);
+   and PSS and private (USS), as RSS counts every shared library page in full. The
+   agents run the kernels compiled ahead of time when they are built (the line says);
+   the env server and orchestrator load numba and LLVM (about 70 MiB of RSS);
 5. scaling on loopback: steps/s and one agent's Q-table memory as the miners (3, 6,
    12) and the grid (5, 10, 20, gold scaled with the area) grow; a table and a PNG.
 
@@ -33,6 +34,7 @@ import threading
 import time
 from pathlib import Path
 
+from moomdp import compiled
 from moomdp.codec import StateCodec
 from moomdp.config import RunConfig
 from moomdp.goldmine import Goldmine
@@ -260,7 +262,9 @@ def main() -> None:
     peaks: dict[str, dict[str, int]] = {}
     episodes = 500 if quick else 5000
     distributed(RunConfig(trials=1, episodes=episodes), peaks)
+    why_not = compiled.built()[1]
     print(f"4. peak memory (MiB) of a {episodes}-episode DOO-Q trial: RSS / PSS / private")
+    print(f"   (agents' kernels: {why_not or 'compiled ahead of time'})")
     for name, peak in sorted(peaks.items()):
         print(f"   {name:<14}" + " / ".join(f"{peak[figure] / 1024:.0f}" for figure in MEMORY))
 

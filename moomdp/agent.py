@@ -13,11 +13,11 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from moomdp import dooq, mt19937, qlearning
 from moomdp.algorithms import ALPHA
 from moomdp.codec import StateCodec
+from moomdp.compiled import kernel
 from moomdp.config import RunConfig
 from moomdp.goldmine import Goldmine
 from moomdp.protocol import NO_ACTION, RUNNING, TERMINAL
@@ -171,7 +171,7 @@ class LearningAgent:
 # of an agent's time.
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def kappa(miners: np.ndarray, gold: np.ndarray, i: int, ints: np.ndarray, key: np.ndarray) -> None:
     """κ(s, z) of entry ``i`` into ``key``: the agent's own miner, the others, then the
     gold; a class abstracted away is a multiset (sorted codes)."""
@@ -190,7 +190,7 @@ def kappa(miners: np.ndarray, gold: np.ndarray, i: int, ints: np.ndarray, key: n
         _sort(key, m, len(key))
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def _sort(key: np.ndarray, lo: int, hi: int) -> None:
     """Sort ``key[lo:hi]`` in place (insertion sort: a handful of codes)."""
     for a in range(lo + 1, hi):
@@ -202,7 +202,7 @@ def _sort(key: np.ndarray, lo: int, hi: int) -> None:
         key[b + 1] = code
 
 
-@njit(cache=True)
+@kernel
 def observe_entries(
     trials, episode, step, evaluation, reward, done, miners, gold, joint,
     first, tick, released, track, mt, pos,

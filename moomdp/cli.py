@@ -304,6 +304,15 @@ def _cmd_env(args: argparse.Namespace) -> None:
 
 
 def _cmd_agent(args: argparse.Namespace) -> None:
+    from moomdp import compiled
+
+    # before the kernels' modules are imported: an agent process then never loads numba
+    why_not = compiled.load_ahead_of_time()
+    if why_not:
+        # a build older than the sources is an edited checkout's: say so; none at all is
+        # a machine without a C compiler, which loses nothing but memory
+        level = logging.WARNING if compiled.STALE in why_not else logging.INFO
+        logging.getLogger("moomdp.agent").log(level, "kernels compiled just in time: %s", why_not)
     from agent_node.node import AgentNode
     from moomdp.launch import run_on_zenoh
 

@@ -16,13 +16,13 @@ abstracted classes for DOO-Q, the full concrete state for DQL).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from moomdp import mt19937
+from moomdp.compiled import kernel
 from moomdp.qtable import EMPTY
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def update(
     q: np.ndarray, best: np.ndarray, policy: np.ndarray, row: int, action: int, target: float
 ) -> int:
@@ -44,7 +44,7 @@ def update(
     return new
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def act(
     policy: np.ndarray,
     row: int,

@@ -7,10 +7,10 @@ from __future__ import annotations
 import random
 
 import numpy as np
-from numba import njit
 
 from moomdp import goldmine_codes
 from moomdp.codec import StateCodec
+from moomdp.compiled import kernel
 from moomdp.goldmine import Goldmine
 from moomdp.goldmine_codes import DOES_NOT_ACT, CodedGoldmine
 from moomdp.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
@@ -102,7 +102,7 @@ class Environments:
         )  # fmt: skip
 
 
-@njit(cache=True)
+@kernel
 def gather(
     slots, first, episode, step, evaluation, done, reward, miners, gold,
     out_u4, out_u1, out_reward, out_miners, out_gold,
@@ -118,7 +118,7 @@ def gather(
             out_gold[i, o] = gold[s, o]
 
 
-@njit(cache=True)
+@kernel
 def joint_actions(replies, slots, done, agent_miner, agent_move, joint, ended) -> int:  # fmt: skip
     """Each running entry's joint action from the agents' action bytes ``replies``
     (agent, entry): agent ``a``'s action ``u`` moves miner ``agent_miner[a, u]`` by
@@ -140,7 +140,7 @@ def joint_actions(replies, slots, done, agent_miner, agent_move, joint, ended) -
 ACTION_FAULTS = ("", "action out of range", "action for an episode that is over")
 
 
-@njit(cache=True)
+@kernel
 def action_fault(actions, slots, done, limit) -> int:  # fmt: skip
     """0 if one agent's ``actions`` are in range for the running entries and
     ``NO_ACTION`` for the ones whose episode is over, else the ``ACTION_FAULTS`` index."""
@@ -153,7 +153,7 @@ def action_fault(actions, slots, done, limit) -> int:  # fmt: skip
     return 0
 
 
-@njit(cache=True)
+@kernel
 def act_all(
     slots, joint, miners, gold, next_cell, hits, gold_here, collected, rewards,
     gamma, step, cap, done, reward, ret, discounted,

@@ -14,9 +14,9 @@ random states, transition by transition.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from moomdp.codec import StateCodec
+from moomdp.compiled import kernel
 from moomdp.goldmine import GET_GOLD, Goldmine
 
 DOES_NOT_ACT = -1
@@ -55,7 +55,7 @@ class CodedGoldmine:
         )
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def step(miners, gold, joint, next_cell, hits, gold_here, collected, rewards) -> float:  # fmt: skip
     """Apply ``joint`` (a move per miner, or ``DOES_NOT_ACT``) in place, miner after
     miner in agent order as the rules do; return the reward."""
@@ -84,7 +84,7 @@ def step(miners, gold, joint, next_cell, hits, gold_here, collected, rewards) ->
     return rewards[taken, pairs, walls]
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def terminal(gold: np.ndarray, collected: int) -> bool:
     """Whether every piece is collected."""
     for g in gold:

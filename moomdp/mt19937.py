@@ -13,7 +13,8 @@ from __future__ import annotations
 import random
 
 import numpy as np
-from numba import njit
+
+from moomdp.compiled import kernel
 
 N, M = 624, 397
 
@@ -44,7 +45,7 @@ def generator_of(mt: np.ndarray, pos: np.ndarray, i: int) -> random.Random:
     return rng
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def next32(mt: np.ndarray, pos: np.ndarray, i: int) -> np.uint32:
     """The next 32-bit output of stream ``i`` (CPython's ``genrand_uint32``)."""
     # mt[i, j], never the row view mt[i] (see the note above agent.kappa)
@@ -66,7 +67,7 @@ def next32(mt: np.ndarray, pos: np.ndarray, i: int) -> np.uint32:
     return y
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def uniform(mt: np.ndarray, pos: np.ndarray, i: int) -> float:
     """``random()``: 53 random bits from two outputs, in [0, 1)."""
     a = next32(mt, pos, i) >> np.uint32(5)
@@ -74,7 +75,7 @@ def uniform(mt: np.ndarray, pos: np.ndarray, i: int) -> float:
     return (a * 67108864.0 + b) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def below(mt: np.ndarray, pos: np.ndarray, i: int, n: int) -> int:
     """``randrange(n)`` for ``1 <= n < 2**32``: ``getrandbits(n.bit_length())`` until
     the draw is below ``n``, as CPython's ``_randbelow`` does."""

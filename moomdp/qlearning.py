@@ -14,13 +14,13 @@ and is compiled; the ``sparse_`` rules are the same on a sparse table's chains.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from moomdp import mt19937
+from moomdp.compiled import kernel
 from moomdp.qtable import ACTION, EMPTY, NEXT, chain_entry
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def max_value(q: np.ndarray, row: int) -> float:
     """max_a Q(row, a), 0 for a state never updated."""
     best = 0.0
@@ -30,7 +30,7 @@ def max_value(q: np.ndarray, row: int) -> float:
     return best
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def update(q: np.ndarray, row: int, action: int, target: float, alpha: float) -> int:
     """One backup of Q(row, action) towards ``target``; return 1 if the entry was new."""
     old = q[row, action]
@@ -38,7 +38,7 @@ def update(q: np.ndarray, row: int, action: int, target: float, alpha: float) ->
     return 1 if old < 0 else 0
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def backup(old: float, target: float, alpha: float) -> float:
     """``old`` moved towards ``target`` by ``alpha``; an ``old`` never updated counts as 0."""
     if old < 0:
@@ -46,7 +46,7 @@ def backup(old: float, target: float, alpha: float) -> float:
     return old + alpha * (target - old)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def greedy(q: np.ndarray, row: int, mt: np.ndarray, pos: np.ndarray, stream: int) -> int:
     """An action of maximal value, ties drawn from generator ``stream``."""
     n = q.shape[1]
@@ -71,7 +71,7 @@ def greedy(q: np.ndarray, row: int, mt: np.ndarray, pos: np.ndarray, stream: int
     return first
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def explore_or(
     explore: bool, epsilon: float, moves: int, mt: np.ndarray, pos: np.ndarray, stream: int
 ) -> int:
@@ -82,7 +82,7 @@ def explore_or(
     return -1
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def act(
     q: np.ndarray,
     row: int,
@@ -101,7 +101,7 @@ def act(
     return action if action >= 0 else greedy(q, row, mt, pos, stream) // place % moves
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def sparse_max_value(head: np.ndarray, links: np.ndarray, values: np.ndarray, row: int) -> float:
     """:func:`max_value` on a sparse row: the values never updated count as 0."""
     best = 0.0
@@ -113,7 +113,7 @@ def sparse_max_value(head: np.ndarray, links: np.ndarray, values: np.ndarray, ro
     return best
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def sparse_update(
     head: np.ndarray,
     links: np.ndarray,
@@ -132,7 +132,7 @@ def sparse_update(
     return 1 if old < 0 else 0
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def sparse_greedy(
     head: np.ndarray,
     links: np.ndarray,
@@ -169,7 +169,7 @@ def sparse_greedy(
     return first
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def sparse_act(
     head: np.ndarray,
     links: np.ndarray,

@@ -18,7 +18,8 @@ layouts with the same arithmetic, so they give the same numbers.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from moomdp.compiled import kernel
 
 UNSEEN = -1.0
 """Q >= 0 always (rewards are non-negative, Assumption 2): a negative value marks an
@@ -172,7 +173,7 @@ def _doubled(capacity: int, need: int) -> int:
     return capacity
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def _hash(slot: int, key: np.ndarray) -> np.uint64:
     h = np.uint64(14695981039346656037) ^ np.uint64(slot)
     for code in key:
@@ -180,7 +181,7 @@ def _hash(slot: int, key: np.ndarray) -> np.uint64:
     return h ^ (h >> np.uint64(29))
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def _is_key(keys: np.ndarray, row: int, key: np.ndarray) -> bool:
     # element by element, not the row view keys[row] (see the note above agent.kappa)
     for j in range(len(key)):
@@ -189,7 +190,7 @@ def _is_key(keys: np.ndarray, row: int, key: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def _probe(index: np.ndarray, keys: np.ndarray, owner: np.ndarray, slot: int, key: np.ndarray) -> int:
     """The index cell of (slot, key): the one holding its row, or the empty one where
     it would go."""
@@ -205,13 +206,13 @@ def _probe(index: np.ndarray, keys: np.ndarray, owner: np.ndarray, slot: int, ke
     raise RuntimeError("Q-table index full: reserve() must run before rows are added")
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def find(index: np.ndarray, keys: np.ndarray, owner: np.ndarray, slot: int, key: np.ndarray) -> int:
     """The row of (slot, key), or ``EMPTY``."""
     return index[_probe(index, keys, owner, slot, key)]
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def _take(counts: np.ndarray, free: np.ndarray, n_free: int, n_used: int) -> int:
     """The last of the ``counts[n_free]`` freed places in ``free`` if any, else the next
     place never used (``counts[n_used]``)."""
@@ -223,7 +224,7 @@ def _take(counts: np.ndarray, free: np.ndarray, n_free: int, n_used: int) -> int
     return taken
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def add(
     index: np.ndarray,
     keys: np.ndarray,
@@ -246,7 +247,7 @@ def add(
     return index[cell]
 
 
-@njit(cache=True)
+@kernel
 def rehash(index: np.ndarray, keys: np.ndarray, owner: np.ndarray, rows: int) -> int:
     """Index every owned row of the first ``rows`` in an empty ``index``; return how many."""
     cells = 0
@@ -257,7 +258,7 @@ def rehash(index: np.ndarray, keys: np.ndarray, owner: np.ndarray, rows: int) ->
     return cells
 
 
-@njit(cache=True, inline="always")
+@kernel(inline=True)
 def chain_entry(
     head: np.ndarray,
     links: np.ndarray,
@@ -269,7 +270,7 @@ def chain_entry(
 ) -> int:
     """The entry of ``action`` in a sparse ``row``, a new one (value ``UNSEEN``) if it
     has none, linked in action order (room must be reserved)."""
-    before = EMPTY
+    before = np.int32(EMPTY)  # the type of head[row], so pycc types it too
     entry = head[row]
     while entry != EMPTY and links[entry, ACTION] < action:
         before = entry
@@ -287,7 +288,7 @@ def chain_entry(
     return new
 
 
-@njit(cache=True)
+@kernel
 def free_chains(
     head: np.ndarray, links: np.ndarray, counts: np.ndarray, free_entries: np.ndarray, rows: np.ndarray
 ) -> None:

@@ -37,3 +37,4 @@ def test_dockerfile_installs_every_package_and_runs_the_cli():
     for package in ("moomdp", "env_server", "agent_node", "orchestrator"):
         assert f"COPY {package} ./{package}" in text
     assert 'ENTRYPOINT ["moomdp"]' in text and text.startswith("# ") and "FROM python:3.11" in text
+    assert "COPY pyproject.toml setup.py" in text  # setup.py builds the kernels compiled ahead of time

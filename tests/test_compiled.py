@@ -1,0 +1,100 @@
+"""The agent's kernels compiled ahead of time (``moomdp._kernels``, built by
+``pip install -e .``): agent processes run them without loading LLVM, and they give
+the numbers the just-in-time kernels give."""
+
+import importlib
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import SMALL, loopback_results
+
+from moomdp import compiled
+from moomdp.cli import config_from_args, parser
+from moomdp.launch import run_processes
+
+
+def built_kernels():
+    try:
+        return importlib.import_module(compiled.AOT_MODULE)
+    except ImportError:
+        pytest.fail(f"{compiled.AOT_MODULE} is not built: pip install -e . on a machine with a C compiler")
+
+
+def libraries(pid: int) -> set[str]:
+    try:
+        return {line.split()[-1] for line in Path(f"/proc/{pid}/maps").read_text().splitlines()}
+    except OSError:  # it has exited
+        return set()
+
+
+@pytest.mark.parametrize("algorithm", ["dooq", "saql", "maql"])
+def test_agent_processes_load_no_llvm_and_match_loopback(tmp_path, tmp_path_factory, algorithm):
+    """DOO-Q's rule, Q-learning's on dense rows and on MAQL's sparse ones."""
+    flags = [*SMALL, "--algorithm", algorithm]
+    config = config_from_args(parser().parse_args(["run", *flags]))
+    seen: dict[str, set[str]] = {}
+    done = threading.Event()
+
+    def watch(procs):
+        def poll():
+            while not done.is_set():
+                for name, proc in procs.items():
+                    seen.setdefault(name, set()).update(libraries(proc.pid))
+                done.wait(0.05)
+
+        threading.Thread(target=poll, daemon=True).start()
+
+    try:
+        run_processes(config, tmp_path, 60.0, watch)
+    finally:
+        done.set()
+    for agent in config.agent_ids:
+        assert any("_kernels" in lib for lib in seen[agent]), agent
+        assert not any("llvmlite" in lib for lib in seen[agent]), agent
+    assert any("llvmlite" in lib for lib in seen["env-server"])  # the env server compiles just in time
+    assert (tmp_path / "results.csv").read_text() == loopback_results(tmp_path_factory, flags)
+
+
+def test_a_kernel_with_arguments_of_other_types_is_refused_not_run():
+    kernels = built_kernels()
+    find = compiled._checked(kernels.qtable_find, "qtable.find")
+    index, keys, owner = np.full(8, -1, np.int64), np.zeros((4, 2), np.int32), np.full(4, -1, np.int32)
+    assert find(index, keys, owner, 0, np.array([3, 4], np.int32)) == -1
+    with pytest.raises(TypeError, match="argument 4 is not a C-contiguous 1-D int32 array"):
+        find(index, keys, owner, 0, np.array([3, 4], np.int64))
+    with pytest.raises(TypeError, match="argument 1 is not a C-contiguous 2-D int32 array"):
+        find(index, keys.T, owner, 0, np.array([3, 4], np.int32))
+    with pytest.raises(TypeError, match="argument 3 is not an integer"):
+        find(index, keys, owner, 0.0, np.array([3, 4], np.int32))
+    with pytest.raises(TypeError, match="takes 5 arguments, not 4"):
+        find(index, keys, owner, 0)
+
+
+def run_python(code: str) -> str:
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip()
+
+
+def test_a_build_older_than_the_sources_is_not_loaded():
+    built_kernels()
+    assert run_python(
+        "from moomdp import compiled; print(repr(compiled.load_ahead_of_time()))"
+        "; import moomdp.agent, sys; print('numba' in sys.modules)"
+    ) == "''\nFalse"
+    stale = run_python(
+        "from moomdp import compiled; compiled.source_digest = lambda: 0"
+        "; print(compiled.load_ahead_of_time()); import moomdp.agent, sys; print('numba' in sys.modules)"
+    )
+    assert stale == f"{compiled.AOT_MODULE} is older than the sources (pip install again to rebuild it)\nTrue"
+
+
+def test_asking_for_them_after_the_kernels_are_compiled_is_an_error():
+    import moomdp.agent  # noqa: F401  (its kernels are decorated: just in time, for this process)
+
+    with pytest.raises(RuntimeError, match="before the kernels' modules are imported"):
+        compiled.load_ahead_of_time()
