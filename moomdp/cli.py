@@ -330,13 +330,20 @@ def _cmd_router(args: argparse.Namespace) -> None:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     try:
-        stop.wait()
+        # With a timeout: the handler only runs once this thread wakes, and a SIGTERM
+        # that the kernel hands to one of Zenoh's threads does not wake it.
+        while not stop.wait(0.5):
+            pass
     finally:
         # Zenoh's close can hang on a TLS link being torn down (about 1 run in 8 of
         # test_security's TLS test): a router told to stop must stop all the same.
         quit_anyway = threading.Timer(ROUTER_CLOSE_GRACE, os._exit, (0,))
         quit_anyway.daemon = True
         quit_anyway.start()
+        # and should the close hold the GIL, so that the timer cannot run, SIGALRM's
+        # default action ends the process from the kernel
+        signal.signal(signal.SIGALRM, signal.SIG_DFL)
+        signal.alarm(2 * int(ROUTER_CLOSE_GRACE))
         bus.close()
 
 
