@@ -38,7 +38,7 @@ from moomdp import compiled
 from moomdp.codec import StateCodec
 from moomdp.config import RunConfig
 from moomdp.goldmine import Goldmine
-from moomdp.launch import free_port, run_loopback, run_processes, wait_for_port
+from moomdp.launch import cli_process, free_port, run_loopback, run_processes, wait_for_port
 from moomdp.protocol import STATE_COLUMNS, column_bytes, encode
 
 PING, PONG = "bench/ping", "bench/pong"
@@ -73,8 +73,7 @@ def round_trip_floor(n: int) -> tuple[float, int]:
     from moomdp.zenoh_bus import ZenohBus, zenoh_config
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    cli = [sys.executable, "-m", "moomdp"]
-    router = subprocess.Popen([*cli, "router", "--listen", endpoint])
+    router = cli_process(["router", "--listen", endpoint])
     echo = None
     try:
         wait_for_port(int(endpoint.rsplit(":", 1)[1]), 10, router)

@@ -18,19 +18,18 @@ import os
 import signal
 import statistics
 import subprocess
-import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
 
-from moomdp.launch import free_port, wait_for_port
+from moomdp.launch import cli_process, free_port, wait_for_port
 
 RUN = ["--trials", "2", "--episodes", "400", "--eval-every", "100", "--checkpoint-every", "10"]
 
 
 def spawn(*args: str, **kw) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "moomdp", *args], text=True, **kw)
+    return cli_process(args, text=True, **kw)
 
 
 def once(victim: str, tmp: Path) -> tuple[float, float]:

@@ -15,7 +15,6 @@ import dataclasses
 import json
 import os
 import subprocess
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -107,6 +106,7 @@ def run_experiment(
 ) -> list[Row]:
     """Run (or resume) every algorithm; write the merged results and the reports."""
     from moomdp.cli import config_flags
+    from moomdp.launch import cli_process
 
     todo = []
     for algorithm in algorithms:
@@ -126,10 +126,7 @@ def run_experiment(
             while todo and len(running) < workers:
                 part, where = todo.pop(0)
                 where.mkdir(parents=True, exist_ok=True)
-                cmd = [
-                    sys.executable,
-                    "-m",
-                    "moomdp",
+                args = [
                     "run",
                     *(["--loopback"] if loopback else []),
                     *config_flags(part),
@@ -138,7 +135,7 @@ def run_experiment(
                     str(where),
                 ]
                 log = open(where / "log.txt", "w")
-                running.append((subprocess.Popen(cmd, stdout=log, stderr=log), part, where, time.monotonic()))
+                running.append((cli_process(args, stdout=log, stderr=log), part, where, time.monotonic()))
             time.sleep(0.2)
             for item in list(running):
                 proc, part, where, started = item

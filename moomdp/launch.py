@@ -3,6 +3,7 @@ in one process on the loopback bus, or a whole local run as separate OS processe
 
 from __future__ import annotations
 
+import os
 import signal
 import socket
 import subprocess
@@ -11,7 +12,7 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from moomdp.bus import Bus, LoopbackBus
 from moomdp.component import Component, RunError, serve
@@ -19,6 +20,20 @@ from moomdp.config import RunConfig
 
 if TYPE_CHECKING:
     from orchestrator.orchestrator import Orchestrator
+
+
+PACKAGE_ROOT = str(Path(__file__).resolve().parents[1])
+"""The directory this process's ``moomdp`` (and its sibling packages) is imported from."""
+
+
+def cli_process(args: Sequence[str], **popen: Any) -> subprocess.Popen:
+    """``moomdp ARGS`` in a new process, on this interpreter and this process's copy of
+    the package: ``-P`` keeps the working directory off the path, so a checkout there
+    (sources without their kernels compiled ahead of time, or other sources) does not
+    replace the installed package the command started from."""
+    env = dict(popen.pop("env", os.environ))
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (PACKAGE_ROOT, env.get("PYTHONPATH")) if p)
+    return subprocess.Popen([sys.executable, "-P", "-m", "moomdp", *args], env=env, **popen)
 
 
 def run_loopback(
@@ -115,20 +130,19 @@ def run_processes(
     from moomdp.cli import config_flags
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    cli = [sys.executable, "-m", "moomdp"]
     bus_args = ["--run-id", config.run_id, "--connect", endpoint, "--timeout", str(timeout), *bus_flags]
     state = ["--state-dir", str(out / "state")]
     procs: dict[str, subprocess.Popen] = {}
     try:
-        procs["router"] = subprocess.Popen([*cli, "router", "--listen", endpoint])
+        procs["router"] = cli_process(["router", "--listen", endpoint])
         wait_for_port(int(endpoint.rsplit(":", 1)[1]), timeout, procs["router"])
         commands = {
-            "env-server": [*cli, "env-server", *bus_args, *state],
-            **{agent: [*cli, "agent", "--agent", agent, *bus_args, *state] for agent in config.agent_ids},
-            "orchestrator": [*cli, "orchestrator", *bus_args, *config_flags(config), "--out", str(out)],
+            "env-server": ["env-server", *bus_args, *state],
+            **{agent: ["agent", "--agent", agent, *bus_args, *state] for agent in config.agent_ids},
+            "orchestrator": ["orchestrator", *bus_args, *config_flags(config), "--out", str(out)],
         }
         for name, command in commands.items():
-            procs[name] = subprocess.Popen(command)
+            procs[name] = cli_process(command)
         if started is not None:
             started(procs)
         restarts = dict.fromkeys(commands, 0)
@@ -144,12 +158,8 @@ def run_processes(
                 print(
                     f"moomdp run: {name} exited with code {proc.returncode}; restarting it", file=sys.stderr
                 )
-                again = (
-                    [*cli, "orchestrator", *bus_args, "--resume", str(out)]
-                    if name == "orchestrator"
-                    else None
-                )
-                procs[name] = subprocess.Popen(again or commands[name])
+                again = ["orchestrator", *bus_args, "--resume", str(out)] if name == "orchestrator" else None
+                procs[name] = cli_process(again or commands[name])
             time.sleep(0.05)
         for name, proc in procs.items():
             try:

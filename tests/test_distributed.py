@@ -5,6 +5,8 @@ import json
 import os
 import random
 import signal
+import subprocess
+import sys
 import time
 
 import msgpack
@@ -26,6 +28,20 @@ def test_run_as_processes_matches_loopback(tmp_path, loopback_csv):
     assert (tmp_path / "results.csv").read_text() == loopback_csv
     assert "discounted return" in done.stdout
     assert (tmp_path / "learning_curves.png").stat().st_size > 10_000
+
+
+def test_processes_run_the_package_the_command_started_from(tmp_path, loopback_csv):
+    """Not a ``moomdp`` in the working directory, as a checkout beside an installed
+    package would be: here one that fails on import."""
+    (tmp_path / "moomdp").mkdir()
+    (tmp_path / "moomdp" / "__init__.py").write_text("raise SystemExit('the wrong moomdp')\n")
+    done = subprocess.run(
+        [sys.executable, "-P", "-m", "moomdp", "run", *SMALL, "--out", "out"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "the wrong moomdp" not in done.stderr
+    assert (tmp_path / "out" / "results.csv").read_text() == loopback_csv
 
 
 def garbage(endpoint, run_id, seconds):
