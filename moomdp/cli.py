@@ -112,10 +112,12 @@ def parser() -> argparse.ArgumentParser:
     )
     exp.add_argument("--loopback", action="store_true", help="each chunk in one process, no network")
     exp.add_argument(
-        "--chunk", type=int, default=10, help="trials per run, the unit of resumption (default: 10)"
+        "--chunk",
+        help="trials per run, the unit of resumption: N, or ALGORITHM=N for one, comma-separated "
+        "(default: 10 with --loopback; else every trial in one run, DQL 35 at a time for memory)",
     )
     exp.add_argument(
-        "--workers", type=int, default=2, help="runs at once, for the cores (default: %(default)s)"
+        "--workers", type=int, help="runs at once, for the cores (default: 2 with --loopback, else 1)"
     )
     _add_timeout(exp, 60.0)
     _add_spin(exp)
@@ -255,17 +257,19 @@ def _cmd_run(args: argparse.Namespace) -> None:
 
 
 def _cmd_experiment(args: argparse.Namespace) -> None:
-    from moomdp.experiment import run_experiment
+    from moomdp.experiment import DISTRIBUTED_WORKERS, LOOPBACK_WORKERS, chunk_sizes, run_experiment
 
     base = config_from_args(args)
     algorithms = [a for a in args.algorithms.split(",") if a]
     unknown = [a for a in algorithms if a not in ALGORITHMS]
     if unknown or not algorithms:
         raise ConfigError(f"unknown algorithms {', '.join(unknown)} (choose from {', '.join(ALGORITHMS)})")
-    if args.chunk < 1 or args.workers < 1:
-        raise ConfigError("chunk and workers must be at least 1")
+    chunk = chunk_sizes(args.chunk, algorithms, base.trials, args.loopback)
+    workers = args.workers or (LOOPBACK_WORKERS if args.loopback else DISTRIBUTED_WORKERS)
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers must be at least 1")
     flags = ["--timeout", str(args.timeout), *_spin_flags(args)]
-    run_experiment(base, algorithms, args.out, args.loopback, args.chunk, args.workers, flags)
+    run_experiment(base, algorithms, args.out, args.loopback, chunk, workers, flags)
     reports = "results.csv, figure2_discounted_return.png, figure3_steps.png, table2.md, summary.md"
     print(f"wrote {reports} in {args.out}/")
 

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from moomdp.component import RunError
-from moomdp.config import RunConfig
+from moomdp.config import ConfigError, RunConfig
 from moomdp.plotting import plot_metric, reference_curves
 from moomdp.results import Row, curves, read_results, write_results
 from moomdp.table2 import table2
@@ -30,6 +30,16 @@ LONGEST_FIRST = ("dql", "dooq", "maql", "saql")
 """The algorithms by the wall time of a chunk of the paper's run, longest first (DQL's
 trials take about 850k steps, DOO-Q's and MAQL's about 330k, SAQL's 590k of cheap
 single moves)."""
+
+LOOPBACK_CHUNK, LOOPBACK_WORKERS = 10, 2
+"""Trials per loopback run, and runs at once: small chunks, two at a time, keep both
+cores busy."""
+DISTRIBUTED_CHUNK, DISTRIBUTED_WORKERS = {"dql": 35}, 1
+"""Trials per distributed run where they do not all fit in one, and runs at once. A
+lockstep tick costs about the same whatever its batch, so a distributed run takes
+every trial it can (70 DOO-Q trials in 443 s, against about 40 min in chunks of 10);
+DQL's tables over concrete states take about 100 MB per agent and trial. A second
+run at once gains about 10% on two cores and doubles the memory."""
 
 CHECKED = """## What was checked
 
@@ -70,6 +80,24 @@ episode 1700.
 """
 
 
+def chunk_sizes(spec: str | None, algorithms: Sequence[str], trials: int, loopback: bool) -> dict[str, int]:
+    """Trials per run of each algorithm, from ``--chunk``: comma-separated ``N`` (every
+    algorithm) and ``ALGORITHM=N`` (that one); the mode's defaults fill in the rest.
+
+    Raises:
+        ConfigError: a size that is not a positive integer, or an unknown algorithm.
+    """
+    sizes = {a: LOOPBACK_CHUNK if loopback else DISTRIBUTED_CHUNK.get(a, trials) for a in algorithms}
+    for item in spec.split(",") if spec else []:
+        name, _, size = item.rpartition("=")
+        if name and name not in algorithms:
+            raise ConfigError(f"--chunk names {name}, which is not one of {', '.join(algorithms)}")
+        if not size.isdigit() or int(size) < 1:
+            raise ConfigError(f"--chunk takes N or ALGORITHM=N with N at least 1, not {item!r}")
+        sizes.update({name: int(size)} if name else dict.fromkeys(algorithms, int(size)))
+    return sizes
+
+
 def chunks(config: RunConfig, size: int) -> list[RunConfig]:
     """``config``'s trials split into runs of at most ``size`` trials."""
     return [
@@ -100,7 +128,7 @@ def run_experiment(
     algorithms: Sequence[str],
     out: Path,
     loopback: bool,
-    chunk: int,
+    chunk: dict[str, int],
     workers: int,
     flags: Sequence[str],
 ) -> list[Row]:
@@ -110,7 +138,8 @@ def run_experiment(
 
     todo = []
     for algorithm in algorithms:
-        for part in chunks(dataclasses.replace(base, algorithm=algorithm, run_id=f"exp-{algorithm}"), chunk):
+        config = dataclasses.replace(base, algorithm=algorithm, run_id=f"exp-{algorithm}")
+        for part in chunks(config, chunk[algorithm]):
             where = out / algorithm / f"trials-{part.first_trial}-{part.first_trial + part.trials - 1}"
             if _done(where, part):
                 print(

@@ -29,6 +29,20 @@ def test_negative_spin():
     assert one_line_error(done, done.stderr) == "moomdp agent: error: --spin-ms must be at least 0, not -1"
 
 
+def test_bad_chunk_sizes_and_workers(tmp_path):
+    out = ["--out", str(tmp_path)]
+    for flags, message in [
+        (["--chunk", "dql=0"], "--chunk takes N or ALGORITHM=N with N at least 1, not 'dql=0'"),
+        (["--chunk", "ten"], "--chunk takes N or ALGORITHM=N with N at least 1, not 'ten'"),
+        (["--algorithms", "dooq", "--chunk", "dql=5"], "--chunk names dql, which is not one of dooq"),
+        (["--workers", "0"], "--workers must be at least 1"),
+    ]:
+        done = moomdp("experiment", *flags, *out)
+        assert done.returncode == 1
+        assert one_line_error(done, done.stderr) == f"moomdp experiment: error: {message}"
+    assert not any(tmp_path.iterdir())  # nothing started
+
+
 def test_a_run_too_short_to_evaluate_says_so(tmp_path):
     done = moomdp(
         "run", "--loopback", "--trials", "1", "--episodes", "3", "--eval-every", "5", "--out", str(tmp_path)

@@ -6,7 +6,7 @@ from pathlib import Path
 from conftest import moomdp
 
 from moomdp.config import RunConfig
-from moomdp.experiment import chunks, longest_first
+from moomdp.experiment import chunk_sizes, chunks, longest_first
 from moomdp.launch import run_loopback
 from moomdp.results import read_results
 
@@ -30,6 +30,16 @@ ARGS = [
 def test_chunks_cover_the_trials_once():
     parts = chunks(RunConfig(trials=5, first_trial=2), 2)
     assert [(p.first_trial, p.trials) for p in parts] == [(2, 2), (4, 2), (6, 1)]
+
+
+def test_chunk_sizes_by_mode_and_by_algorithm():
+    algorithms = ["dooq", "dql", "maql", "saql"]
+    assert chunk_sizes(None, algorithms, 70, loopback=True) == dict.fromkeys(algorithms, 10)
+    distributed = {"dooq": 70, "dql": 35, "maql": 70, "saql": 70}
+    assert chunk_sizes(None, algorithms, 70, loopback=False) == distributed
+    given = {"dooq": 7, "dql": 7, "maql": 3, "saql": 7}
+    assert chunk_sizes("7,maql=3", algorithms, 70, loopback=False) == given
+    assert chunk_sizes("dql=20", ["dql", "saql"], 70, loopback=True) == {"dql": 20, "saql": 10}
 
 
 def test_the_longest_chunks_start_first_in_trial_order():
