@@ -265,9 +265,9 @@ def _cmd_experiment(args: argparse.Namespace) -> None:
     if unknown or not algorithms:
         raise ConfigError(f"unknown algorithms {', '.join(unknown)} (choose from {', '.join(ALGORITHMS)})")
     chunk = chunk_sizes(args.chunk, algorithms, base.trials, args.loopback)
-    workers = args.workers or (LOOPBACK_WORKERS if args.loopback else DISTRIBUTED_WORKERS)
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers must be at least 1")
+    workers = args.workers or (LOOPBACK_WORKERS if args.loopback else DISTRIBUTED_WORKERS)
     flags = ["--timeout", str(args.timeout), *_spin_flags(args)]
     run_experiment(base, algorithms, args.out, args.loopback, chunk, workers, flags)
     reports = "results.csv, figure2_discounted_return.png, figure3_steps.png, table2.md, summary.md"

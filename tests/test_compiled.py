@@ -3,8 +3,10 @@
 the numbers the just-in-time kernels give."""
 
 import importlib
+import shutil
 import subprocess
 import sys
+import sysconfig
 import threading
 from pathlib import Path
 
@@ -17,11 +19,19 @@ from moomdp.cli import config_from_args, parser
 from moomdp.launch import run_processes
 
 
+def compiler_found() -> bool:
+    """Whether pip install could have built the module: without a C compiler it installs
+    without it, and the agents compile just in time."""
+    return shutil.which((sysconfig.get_config_var("CC") or "cc").split()[0]) is not None
+
+
 def built_kernels():
     try:
         return importlib.import_module(compiled.AOT_MODULE)
     except ImportError:
-        pytest.fail(f"{compiled.AOT_MODULE} is not built: pip install -e . on a machine with a C compiler")
+        if not compiler_found():
+            pytest.skip("no C compiler: the package installed without its kernels compiled ahead of time")
+        pytest.fail(f"{compiled.AOT_MODULE} is not built, though a C compiler is here: pip install -e .")
 
 
 def libraries(pid: int) -> set[str]:
@@ -52,9 +62,10 @@ def test_agent_processes_load_no_llvm_and_match_loopback(tmp_path, tmp_path_fact
         run_processes(config, tmp_path, 60.0, watch)
     finally:
         done.set()
+    ahead_of_time = compiler_found()  # else every process compiles just in time, as checked
     for agent in config.agent_ids:
-        assert any("_kernels" in lib for lib in seen[agent]), agent
-        assert not any("llvmlite" in lib for lib in seen[agent]), agent
+        assert any("_kernels" in lib for lib in seen[agent]) == ahead_of_time, agent
+        assert any("llvmlite" in lib for lib in seen[agent]) != ahead_of_time, agent
     assert any("llvmlite" in lib for lib in seen["env-server"])  # the env server compiles just in time
     assert (tmp_path / "results.csv").read_text() == loopback_results(tmp_path_factory, flags)
 
