@@ -56,7 +56,7 @@ class AgentNode(Participant):
         self.last_tick = 0
         self.deferred: tuple[str, bytes] | None = None  # a state that came before its joint
         self.action_key = self.keys.action(agent_id)
-        bus.subscribe(self.keys.state, self._on_state)
+        bus.subscribe(self.keys.state, self._on_state, stream=True)
 
     def configure(self, config: RunConfig) -> None:
         if self.ident not in config.agent_ids:
@@ -73,7 +73,7 @@ class AgentNode(Participant):
             # per slot, the last joint action received and the (episode, step) it was taken at
             self.joint_at = np.full((config.trials, 2), -1, np.int64)
             self.joint = np.zeros((config.trials, config.spec.miners), np.uint8)
-            self.bus.subscribe(self.keys.joint, self._on_joint)
+            self.bus.subscribe(self.keys.joint, self._on_joint, stream=True)
 
     def new_trial(self, trial: int) -> AgentTrial:
         slot = trial - self.first

@@ -2,8 +2,9 @@
 
     python benchmarks/bench.py [--quick] [--png scaling.png]
 
-1. the Zenoh round-trip floor: two processes ping-pong through a router on 127.0.0.1
-   with a payload the size of one K = 1 step message;
+1. the Zenoh round-trip floor: two processes ping-pong on 127.0.0.1 with a payload the
+   size of one K = 1 step message, one of them hosting the routing and the other
+   connected to it, as the env server and an agent are in a run;
 2. the distributed step latency with K = 1 (one trial per message) and its ratio to
    that floor;
 3. environment steps per second, loopback and distributed, K = 1 and K = 70, and the
@@ -38,7 +39,7 @@ from moomdp import compiled
 from moomdp.codec import StateCodec
 from moomdp.config import RunConfig
 from moomdp.goldmine import Goldmine
-from moomdp.launch import cli_process, free_port, run_loopback, run_processes, wait_for_port
+from moomdp.launch import free_port, run_loopback, run_processes
 from moomdp.protocol import STATE_COLUMNS, column_bytes, encode
 
 PING, PONG = "bench/ping", "bench/pong"
@@ -60,7 +61,7 @@ def pong(endpoint: str) -> None:
 
     bus = ZenohBus(zenoh_config("client", [endpoint]))
     done = []
-    bus.subscribe(PING, lambda k, p: done.append(1) if p == b"stop" else bus.publish(PONG, p))
+    bus.subscribe(PING, lambda k, p: done.append(1) if p == b"stop" else bus.publish(PONG, p), stream=True)
     try:
         while not done:
             bus.dispatch(0.1)
@@ -69,18 +70,16 @@ def pong(endpoint: str) -> None:
 
 
 def round_trip_floor(n: int) -> tuple[float, int]:
-    """Median round trip (s) between two processes through a router, and the payload."""
+    """Median round trip (s) between this process, which routes, and an echo, and the
+    payload's size."""
     from moomdp.zenoh_bus import ZenohBus, zenoh_config
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router = cli_process(["router", "--listen", endpoint])
-    echo = None
+    bus = ZenohBus(zenoh_config("router", listen=[endpoint]))
+    echo = subprocess.Popen([sys.executable, __file__, "--pong", endpoint])
     try:
-        wait_for_port(int(endpoint.rsplit(":", 1)[1]), 10, router)
-        echo = subprocess.Popen([sys.executable, __file__, "--pong", endpoint])
-        bus = ZenohBus(zenoh_config("client", [endpoint]))
         got: list[bytes] = []
-        bus.subscribe(PONG, lambda k, p: got.append(p))
+        bus.subscribe(PONG, lambda k, p: got.append(p), stream=True)
         payload = b"x" * step_message_size()
         deadline = time.monotonic() + 10
         while not got and time.monotonic() < deadline:  # until the echo is subscribed
@@ -94,14 +93,11 @@ def round_trip_floor(n: int) -> tuple[float, int]:
             while not got:
                 bus.dispatch(1.0)
             times.append(time.perf_counter() - start)
-        bus.publish(PING, b"stop")
-        bus.close()
         return statistics.median(times), len(payload)
     finally:
-        if echo is not None:
-            echo.wait(10)
-        router.terminate()
-        router.wait(10)
+        bus.publish(PING, b"stop")
+        echo.wait(10)
+        bus.close()
 
 
 MEMORY = ("Rss", "Pss", "Private")
@@ -233,7 +229,7 @@ def main() -> None:
     quick = args.quick
 
     floor, size = round_trip_floor(500 if quick else 3000)
-    print(f"1. Zenoh round-trip floor ({size}-byte payload, via a router): {floor * 1e3:.3f} ms median")
+    print(f"1. Zenoh round-trip floor ({size}-byte payload, two processes): {floor * 1e3:.3f} ms median")
 
     rounds = 1 if quick else 3
     configs = {

@@ -70,7 +70,7 @@ class EnvServer(Participant):
         self.deadline = 0.0
         self.heartbeat = 0.0
         bus.subscribe(self.keys.episodes, self._on_episodes)
-        bus.subscribe(self.keys.actions, self._on_action)
+        bus.subscribe(self.keys.actions, self._on_action, stream=True)
 
     def configure(self, config: RunConfig) -> None:
         domain = Goldmine(config.spec)

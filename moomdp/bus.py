@@ -5,7 +5,9 @@ subscription, a liveliness change for a token watcher) and runs the handlers in 
 caller's thread from :meth:`Bus.dispatch`. Delivery semantics, shared by both
 implementations: each subscriber gets every matching publication, in publication
 order per publisher, as bytes; a token watcher first gets every live token, then
-each appearance and disappearance.
+each appearance and disappearance. Deliveries of different subscriptions keep their
+order too, except a stream's (``subscribe(..., stream=True)``): the lockstep data
+path, ordered only within its own subscription, for the least latency.
 """
 
 from __future__ import annotations
@@ -38,8 +40,9 @@ class Bus(ABC):
         """Send ``payload`` to every subscription matching ``key``; never drops it."""
 
     @abstractmethod
-    def subscribe(self, key_expr: str, handler: Handler) -> None:
-        """Deliver every publication matching ``key_expr`` to ``handler(key, payload)``."""
+    def subscribe(self, key_expr: str, handler: Handler, stream: bool = False) -> None:
+        """Deliver every publication matching ``key_expr`` to ``handler(key, payload)``;
+        ``stream``: the data of every step, which may overtake other subscriptions'."""
 
     @abstractmethod
     def declare_token(self, key: str) -> Token:
@@ -95,7 +98,7 @@ class LoopbackBus(Bus):
         for handler in handlers:
             self._queue.append((handler, key, bytes(payload)))
 
-    def subscribe(self, key_expr: str, handler: Handler) -> None:
+    def subscribe(self, key_expr: str, handler: Handler, stream: bool = False) -> None:
         self._subs.append((key_expr, handler))
         self._routes.clear()
 

@@ -194,9 +194,12 @@ def _spin_flags(args: argparse.Namespace) -> list[str]:
 
 def _open_bus(args: argparse.Namespace, mode: str = "client", lockstep: bool = True):
     """A bus factory from the command's flags; one outside the lockstep (a viewer) does
-    not poll unless told to."""
+    not poll unless told to. A component given endpoints to listen on and none to
+    connect to is the router the others connect to."""
     from moomdp.zenoh_bus import DEFAULT_ENDPOINT, SPIN, ZenohBus, zenoh_config
 
+    if args.listen and not args.connect and not args.zenoh_config:
+        mode = "router"
     connect = args.connect or ([] if args.zenoh_config or mode == "router" else [DEFAULT_ENDPOINT])
     listen = args.listen or ([DEFAULT_ENDPOINT] if mode == "router" and not args.zenoh_config else [])
     spin = _spin(args)

@@ -99,17 +99,17 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def wait_for_port(port: int, timeout: float, proc: subprocess.Popen) -> None:
-    """Wait until the router accepts connections on ``port``."""
+def wait_for_port(port: int, timeout: float, proc: subprocess.Popen, name: str = "the Zenoh router") -> None:
+    """Wait until process ``proc`` (``name``) accepts connections on ``port``."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if proc.poll() is not None:
-            raise RunError(f"the Zenoh router exited with code {proc.returncode} before listening")
+            raise RunError(f"{name} exited with code {proc.returncode} before listening")
         with socket.socket() as s:
             if s.connect_ex(("127.0.0.1", port)) == 0:
                 return
         time.sleep(0.05)
-    raise RunError(f"the Zenoh router did not listen on 127.0.0.1:{port} within {timeout:g} s")
+    raise RunError(f"{name} did not listen on 127.0.0.1:{port} within {timeout:g} s")
 
 
 def run_processes(
@@ -119,8 +119,11 @@ def run_processes(
     started: Callable[[dict[str, subprocess.Popen]], None] | None = None,
     bus_flags: Sequence[str] = (),
 ) -> None:
-    """Start a router, the env server, one agent per miner and the orchestrator as
-    separate processes on 127.0.0.1; wait for the orchestrator; stop them all.
+    """Start the env server, one agent per miner and the orchestrator as separate
+    processes on 127.0.0.1; wait for the orchestrator; stop them all. With checkpoints,
+    the components meet at a router process of their own, which outlives any of them;
+    without, at the env server, which then routes the steps itself: a step
+    then crosses one link each way instead of two.
     ``started`` gets the processes by name once all are running (for measurements);
     ``bus_flags`` go to every component (``--spin-ms``).
 
@@ -130,19 +133,28 @@ def run_processes(
     from moomdp.cli import config_flags
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    bus_args = ["--run-id", config.run_id, "--connect", endpoint, "--timeout", str(timeout), *bus_flags]
+    port = int(endpoint.rsplit(":", 1)[1])
+    common = ["--run-id", config.run_id, "--timeout", str(timeout), *bus_flags]
+    bus_args = [*common, "--connect", endpoint]
     state = ["--state-dir", str(out / "state")]
     procs: dict[str, subprocess.Popen] = {}
     try:
-        procs["router"] = cli_process(["router", "--listen", endpoint])
-        wait_for_port(int(endpoint.rsplit(":", 1)[1]), timeout, procs["router"])
+        if config.checkpoint_every:
+            procs["router"] = cli_process(["router", "--listen", endpoint])
+            wait_for_port(port, timeout, procs["router"])
+            env_server = ["env-server", *bus_args, *state]
+        else:
+            env_server = ["env-server", *common, "--listen", endpoint, *state]
+            procs["env-server"] = cli_process(env_server)
+            wait_for_port(port, timeout, procs["env-server"], "the env server")
         commands = {
-            "env-server": ["env-server", *bus_args, *state],
+            "env-server": env_server,
             **{agent: ["agent", "--agent", agent, *bus_args, *state] for agent in config.agent_ids},
             "orchestrator": ["orchestrator", *bus_args, *config_flags(config), "--out", str(out)],
         }
         for name, command in commands.items():
-            procs[name] = cli_process(command)
+            if name not in procs:
+                procs[name] = cli_process(command)
         if started is not None:
             started(procs)
         restarts = dict.fromkeys(commands, 0)

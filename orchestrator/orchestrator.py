@@ -69,6 +69,9 @@ class Orchestrator(Component):
         self.stopping = 0.0  # when the stop (or abort) was first sent
         self.awaiting_reports = False  # after a stop: each component's report comes last
         self.all_left = 0.0  # when the last component left
+        # who left a run that cannot recover, told at the next tick: when the router goes
+        # (an env server that routes the run), everyone leaves at once
+        self.left: list[str] = []
         self.pending = list(config.trial_numbers)  # trials not started, in order
         self.next_episode: dict[int, int] = {}  # trials in flight -> episode awaited
         # trials in flight -> the last episode commanded: one ahead of the one awaited, so
@@ -122,7 +125,8 @@ class Orchestrator(Component):
             self._check_done()
         elif self.running and self.expected.get(ident) == role:
             if not self.config.checkpoint_every:
-                raise RunError(f"{ident} ({role}) left the run before it ended")
+                self.left.append(f"{ident} ({role})")
+                return
             self.log.warning("%s left; pausing until it is back, then rolling back", ident)
             self.ready.discard(ident)
             self._enter("recover")
@@ -381,6 +385,8 @@ class Orchestrator(Component):
         self.finished = not self.awaiting_reports or reported or waited
 
     def tick(self, now: float) -> None:
+        if self.left:
+            raise RunError(f"{', '.join(self.left)} left the run before it ended")
         if self.stopping:
             self._check_done()
             if now - self.stopping > self.timeout:

@@ -13,6 +13,8 @@ import msgpack
 import pytest
 from conftest import SMALL, loopback_results, moomdp, one_line_error, spawn
 
+from moomdp.cli import config_from_args, parser
+from moomdp.launch import free_port, run_processes, wait_for_port
 from moomdp.protocol import MAX_PAYLOAD, Keys, encode
 from moomdp.zenoh_bus import ZenohBus, zenoh_config
 
@@ -42,6 +44,41 @@ def test_processes_run_the_package_the_command_started_from(tmp_path, loopback_c
     assert done.returncode == 0, done.stderr
     assert "the wrong moomdp" not in done.stderr
     assert (tmp_path / "out" / "results.csv").read_text() == loopback_csv
+
+
+@pytest.mark.parametrize("checkpoints", [False, True])
+def test_the_env_server_routes_a_run_unless_it_takes_checkpoints(tmp_path, loopback_csv, checkpoints):
+    """A run that can survive a dead component meets at a router process, which
+    outlives any of them; one that cannot meets at the env server, one hop shorter."""
+    flags = [*SMALL, *(["--checkpoint-every", "20"] if checkpoints else [])]
+    names = []
+    run_processes(config_from_args(parser().parse_args(["run", *flags])), tmp_path, 60.0, names.extend)
+    components = ["env-server", "miner-0", "miner-1", "miner-2", "orchestrator"]
+    assert sorted(names) == sorted(components + ["router"] * checkpoints)
+    assert (tmp_path / "results.csv").read_text() == loopback_csv
+
+
+def test_a_killed_env_server_that_routes_ends_the_run_with_its_name(tmp_path):
+    """The others lose their router with it: they must still say who left, not hang."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    env = spawn("env-server", "--run-id", "run", "--listen", endpoint)
+    wait_for_port(int(endpoint.rsplit(":", 1)[1]), 10, env, "the env server")
+    common = ["--run-id", "run", "--connect", endpoint]
+    orch = spawn("orchestrator", *common, "--trials", "1", "--episodes", "100000", "--out", str(tmp_path))
+    agents = [spawn("agent", "--agent", f"miner-{i}", *common) for i in range(3)]
+    time.sleep(4)
+    os.kill(env.pid, signal.SIGKILL)
+    _, err = orch.communicate(timeout=30)
+    assert orch.returncode == 1
+    line = one_line_error(orch, err)
+    assert line.endswith("left the run before it ended"), line
+    for who in ["env-server (env-server)", "miner-0 (agent)", "miner-1 (agent)", "miner-2 (agent)"]:
+        assert who in line
+    for proc in agents:
+        _, err = proc.communicate(timeout=30)
+        assert proc.returncode == 1
+        assert "orchestrator" in one_line_error(proc, err)
+    env.wait(10)
 
 
 def garbage(endpoint, run_id, seconds):
