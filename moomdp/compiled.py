@@ -46,19 +46,19 @@ def array(dtype: str, ndim: int = 1, readonly: bool = False) -> Arg:
 INT, VOID = Arg("i8"), None
 _column = array("u4", readonly=True)
 _ro_u1, _ro_grid = array("u1", readonly=True), array("u1", 2, readonly=True)
-_index, _keys, _owner = array("i8"), array("i4", 2), array("i4")
+_index, _keys, _owner, _free = array("i4"), array("i2", 2), array("i4"), array("i4")
 
 EXPORTS: dict[str, tuple[Arg | None, tuple[Arg, ...]]] = {
     "agent.observe_entries": (INT, (
         _column, _column, _column, _ro_u1, array("f8", readonly=True), _ro_u1, _ro_grid, _ro_grid,
         _ro_grid, INT, INT, array("b1"), array("i8", 2), array("u4", 2), array("i8"),
-        _keys, _owner, array("f8", 2), array("f8"), array("i2"), _index, array("i8"), array("i8"),
+        _keys, _owner, array("f8", 2), array("f8"), array("i2"), _index, array("i8"), _free,
         array("i8"), array("i4"), array("i4", 2), array("f8"), array("i4"), array("i8"), array("f8"),
         array("u1"), array("u4"),
     )),
     "qtable.rehash": (INT, (_index, _keys, _owner, INT)),
     "qtable.free_chains": (VOID, (array("i4"), array("i4", 2), array("i8"), array("i4"), array("i8"))),
-    "qtable.add": (INT, (_index, _keys, _owner, array("i8"), array("i8"), INT, array("i4"))),
+    "qtable.add": (INT, (_index, _keys, _owner, array("i8"), _free, INT, array("i4"))),
     "qtable.find": (INT, (_index, _keys, _owner, INT, array("i4"))),
     "qtable.chain_entry": (
         INT, (array("i4"), array("i4", 2), array("f8"), array("i8"), array("i4"), INT, INT)

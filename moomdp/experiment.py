@@ -34,12 +34,11 @@ single moves)."""
 LOOPBACK_CHUNK, LOOPBACK_WORKERS = 10, 2
 """Trials per loopback run, and runs at once: small chunks, two at a time, keep both
 cores busy."""
-DISTRIBUTED_CHUNK, DISTRIBUTED_WORKERS = {"dql": 35}, 1
-"""Trials per distributed run where they do not all fit in one, and runs at once. A
-lockstep tick costs about the same whatever its batch, so a distributed run takes
-every trial it can (70 DOO-Q trials in 443 s, against about 40 min in chunks of 10);
-DQL's tables over concrete states take about 100 MB per agent and trial. A second
-run at once gains about 10% on two cores and doubles the memory."""
+DISTRIBUTED_WORKERS = 1
+"""Distributed runs at once. A lockstep tick costs about the same whatever its batch,
+so a distributed run takes every trial of its algorithm (70 DOO-Q trials in 443 s,
+against about 40 min in chunks of 10; DQL's 70 in one run take about 4 GB per agent).
+A second run at once gains nothing on two cores: each then runs at half speed."""
 
 CHECKED = """## What was checked
 
@@ -87,7 +86,7 @@ def chunk_sizes(spec: str | None, algorithms: Sequence[str], trials: int, loopba
     Raises:
         ConfigError: a size that is not a positive integer, or an unknown algorithm.
     """
-    sizes = {a: LOOPBACK_CHUNK if loopback else DISTRIBUTED_CHUNK.get(a, trials) for a in algorithms}
+    sizes = dict.fromkeys(algorithms, LOOPBACK_CHUNK if loopback else trials)
     for item in spec.split(",") if spec else []:
         name, _, size = item.rpartition("=")
         if name and name not in algorithms:

@@ -41,17 +41,17 @@ class QTable:
     def __init__(
         self, width: int, n_actions: int, slots: int, capacity: int = 1024, sparse: bool = False
     ) -> None:
-        if capacity & (capacity - 1):
-            raise ValueError("the capacity must be a power of two")
         self.n_actions, self.sparse = n_actions, sparse
-        self.keys = np.zeros((capacity, width), np.int32)
+        # codes fit 16 bits (a 64 x 64 grid has 4096 cells) and rows 32: DQL's tables over
+        # concrete states hold about 660k rows per agent and trial
+        self.keys = np.zeros((capacity, width), np.int16)
         self.owner = np.full(capacity, EMPTY, np.int32)
         self.q = np.full((0 if sparse else capacity, n_actions), UNSEEN)
         self.best = np.zeros(capacity)
         self.policy = np.full(capacity, EMPTY, np.int16)
-        self.index = np.full(2 * capacity, EMPTY, np.int64)
+        self.index = np.full(_index_size(capacity), EMPTY, np.int32)
         self.counts = np.zeros(5, np.int64)  # an array, so compiled code can add rows
-        self.free = np.zeros(capacity, np.int64)  # the dropped rows, reused first
+        self.free = np.zeros(capacity, np.int32)  # the dropped rows, reused first
         # a sparse table's chains: each row's first entry, then per entry (action, next)
         # and value, and the freed entries, reused first
         pool = capacity if sparse else 0
@@ -69,28 +69,22 @@ class QTable:
         half full."""
         rows, free, cells, used, freed = (int(c) for c in self.counts)
         if self.sparse:
-            pool = len(self.values)
             need = used + max(0, (n if entries is None else entries) - freed)
-            if need > pool:
-                grow = _doubled(pool, need) - pool
-                self.links = np.concatenate((self.links, np.zeros((grow, 2), np.int32)))
-                self.values = np.concatenate((self.values, np.zeros(grow)))
-                self.free_entries = np.concatenate((self.free_entries, np.zeros(grow, np.int32)))
-        capacity, need = len(self.owner), rows + max(0, n - free)
-        if need > capacity:
-            grow = _doubled(capacity, need) - capacity
-            self.keys = np.concatenate((self.keys, np.zeros((grow, self.keys.shape[1]), np.int32)))
-            self.owner = np.concatenate((self.owner, np.full(grow, EMPTY, np.int32)))
-            if self.sparse:
-                self.head = np.concatenate((self.head, np.full(grow, EMPTY, np.int32)))
-            else:
-                self.q = np.concatenate((self.q, np.full((grow, self.n_actions), UNSEEN)))
-            self.best = np.concatenate((self.best, np.zeros(grow)))
-            self.policy = np.concatenate((self.policy, np.full(grow, EMPTY, np.int16)))
-            self.free = np.concatenate((self.free, np.zeros(grow, np.int64)))
-        elif cells + n <= capacity:
+            if need > len(self.values):
+                pool = _grown(len(self.values), need)
+                _extend(self.links, pool, 0)
+                _extend(self.values, pool, 0.0)
+                _extend(self.free_entries, pool, 0)
+        need = rows + max(0, n - free)
+        if need > len(self.owner):
+            capacity = _grown(len(self.owner), need)
+            for array, fill in ((self.keys, 0), (self.owner, EMPTY), (self.best, 0.0),
+                                (self.policy, EMPTY), (self.free, 0)):  # fmt: skip
+                _extend(array, capacity, fill)
+            _extend(self.head, capacity, EMPTY) if self.sparse else _extend(self.q, capacity, UNSEEN)
+        elif cells + n <= len(self.index) // 2:
             return
-        self.index = np.full(2 * len(self.owner), EMPTY, np.int64)
+        self.index = np.full(_index_size(len(self.owner)), EMPTY, np.int32)
         self.counts[CELLS] = rehash(self.index, self.keys, self.owner, rows)
 
     def rows_of(self, slot: int) -> np.ndarray:
@@ -157,20 +151,40 @@ class QTable:
         return find(self.index, self.keys, self.owner, slot, np.array(key, np.int32))
 
     def memory_bytes(self, slot: int) -> int:
-        """Bytes a slot's rows take: key, owner, values, max, policy and two index cells
-        each; a sparse row its chain's head and, per entry, links, value and free cell."""
-        common = self.keys[0].nbytes + 4 + 8 + 2 + 2 * 8
+        """Bytes a slot's rows take: key, owner, values, max, policy, free cell and two
+        index cells each; a sparse row its chain's head and, per entry, links, value and
+        free cell."""
+        common = self.keys[0].nbytes + 4 + 8 + 2 + 4 + 2 * 4
         if self.sparse:
             return len(self.rows_of(slot)) * (common + 4) + int(self.entries[slot]) * (8 + 8 + 4)
         return len(self.rows_of(slot)) * (common + self.q[0].nbytes)
 
 
-def _doubled(capacity: int, need: int) -> int:
-    """The smallest power-of-two multiple of ``capacity`` that holds ``need``: the
-    index's mask needs powers of two."""
+def _grown(capacity: int, need: int) -> int:
+    """A capacity for ``need`` that grows by half: doubling would leave a quarter of
+    DQL's tables unused on average, gigabytes at 70 trials."""
     while capacity < need:
-        capacity *= 2
+        capacity += max(capacity // 2, 1024)
     return capacity
+
+
+def _extend(array: np.ndarray, length: int, fill: float) -> None:
+    """Grow ``array`` to ``length`` rows in place, the new ones set to ``fill``.
+
+    In place, by ``realloc``: a large block is remapped rather than copied, so a
+    growing table never holds its old and new arrays at once. Nothing keeps a view of
+    a table's arrays (compiled code only borrows them for a call), which is what
+    ``refcheck=False`` takes on trust.
+    """
+    old = len(array)
+    array.resize((length, *array.shape[1:]), refcheck=False)
+    array[old:] = fill
+
+
+def _index_size(capacity: int) -> int:
+    """Index cells for ``capacity`` rows: a power of two (for the mask) and at least two
+    cells per row (at most half full)."""
+    return 1 << max(1, 2 * capacity - 1).bit_length()
 
 
 @kernel(inline=True)

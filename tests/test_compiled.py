@@ -73,11 +73,11 @@ def test_agent_processes_load_no_llvm_and_match_loopback(tmp_path, tmp_path_fact
 def test_a_kernel_with_arguments_of_other_types_is_refused_not_run():
     kernels = built_kernels()
     find = compiled._checked(kernels.qtable_find, "qtable.find")
-    index, keys, owner = np.full(8, -1, np.int64), np.zeros((4, 2), np.int32), np.full(4, -1, np.int32)
+    index, keys, owner = np.full(8, -1, np.int32), np.zeros((4, 2), np.int16), np.full(4, -1, np.int32)
     assert find(index, keys, owner, 0, np.array([3, 4], np.int32)) == -1
     with pytest.raises(TypeError, match="argument 4 is not a C-contiguous 1-D int32 array"):
         find(index, keys, owner, 0, np.array([3, 4], np.int64))
-    with pytest.raises(TypeError, match="argument 1 is not a C-contiguous 2-D int32 array"):
+    with pytest.raises(TypeError, match="argument 1 is not a C-contiguous 2-D int16 array"):
         find(index, keys.T, owner, 0, np.array([3, 4], np.int32))
     with pytest.raises(TypeError, match="argument 3 is not an integer"):
         find(index, keys, owner, 0.0, np.array([3, 4], np.int32))

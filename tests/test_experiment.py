@@ -35,8 +35,7 @@ def test_chunks_cover_the_trials_once():
 def test_chunk_sizes_by_mode_and_by_algorithm():
     algorithms = ["dooq", "dql", "maql", "saql"]
     assert chunk_sizes(None, algorithms, 70, loopback=True) == dict.fromkeys(algorithms, 10)
-    distributed = {"dooq": 70, "dql": 35, "maql": 70, "saql": 70}
-    assert chunk_sizes(None, algorithms, 70, loopback=False) == distributed
+    assert chunk_sizes(None, algorithms, 70, loopback=False) == dict.fromkeys(algorithms, 70)
     given = {"dooq": 7, "dql": 7, "maql": 3, "saql": 7}
     assert chunk_sizes("7,maql=3", algorithms, 70, loopback=False) == given
     assert chunk_sizes("dql=20", ["dql", "saql"], 70, loopback=True) == {"dql": 20, "saql": 10}

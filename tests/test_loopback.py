@@ -54,7 +54,7 @@ class RecordingBus(LoopbackBus):
         super().__init__()
         self.subscriptions, self.deliveries = [], []
 
-    def subscribe(self, key_expr, handler):
+    def subscribe(self, key_expr, handler, stream=False):
         owner = handler.__self__
         self.subscriptions.append((owner, key_expr))
 
@@ -62,7 +62,7 @@ class RecordingBus(LoopbackBus):
             self.deliveries.append((owner, key, payload))
             handler(key, payload)
 
-        super().subscribe(key_expr, recording)
+        super().subscribe(key_expr, recording, stream)
 
 
 def test_agent_nodes_never_receive_actions():

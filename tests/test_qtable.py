@@ -79,6 +79,7 @@ def test_sparse_rows_give_the_numbers_and_draws_of_dense_rows():
 
 def test_a_dropped_sparse_trial_gives_its_entries_back():
     table = QTable(1, 125, slots=2, capacity=8, sparse=True)
+    pools = set()
     for _ in range(5):
         rows = _rows(table, 4)
         pool = table.head, table.links, table.values, table.counts, table.free_entries  # after growing
@@ -89,4 +90,5 @@ def test_a_dropped_sparse_trial_gives_its_entries_back():
         assert table.counts[ENTRIES] == 12 and table.counts[FREE_ENTRIES] == 0
         table.drop(0)
         assert table.counts[FREE_ENTRIES] == 12 and all(table.head[r] == EMPTY for r in rows)
-    assert len(table.values) == 1024  # the pool never grew past its first capacity
+        pools.add(len(table.values))
+    assert pools == {8 + 1024}  # the pool grew once, then reused what was given back
