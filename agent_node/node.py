@@ -1,8 +1,8 @@
 """An agent node: one agent's learners (one per trial), fed by ``state``.
 
 It subscribes to ``config``, ``control`` and ``state``, never to ``action/**``: nothing
-it receives carries another agent's action. A MAQL node, which must observe the joint
-action, also subscribes to ``joint``; no other node does.
+it receives carries another agent's action, except in a run of a learner that must
+observe the joint action (MAQL), whose state messages carry it.
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ from moomdp.component import Participant, RunError
 from moomdp.config import RunConfig
 from moomdp.protocol import (
     ACTION_COLUMNS,
-    JOINT_COLUMNS,
     STATE_COLUMNS,
     ProtocolError,
     column_bytes,
@@ -54,7 +53,6 @@ class AgentNode(Participant):
         self.ident = agent_id
         super().__init__(bus, run_id, timeout, state_dir)
         self.last_tick = 0
-        self.deferred: tuple[str, bytes] | None = None  # a state that came before its joint
         self.action_key = self.keys.action(agent_id)
         bus.subscribe(self.keys.state, self._on_state, stream=True)
 
@@ -69,11 +67,6 @@ class AgentNode(Participant):
         self.first = config.first_trial
         self.trials = {t: AgentTrial(self.agent, t - self.first) for t in config.trial_numbers}
         self.observes_joint = config.roles[config.agent_ids.index(self.ident)].observes_joint
-        if self.observes_joint:
-            # per slot, the last joint action received and the (episode, step) it was taken at
-            self.joint_at = np.full((config.trials, 2), -1, np.int64)
-            self.joint = np.zeros((config.trials, config.spec.miners), np.uint8)
-            self.bus.subscribe(self.keys.joint, self._on_joint, stream=True)
 
     def new_trial(self, trial: int) -> AgentTrial:
         slot = trial - self.first
@@ -92,9 +85,7 @@ class AgentNode(Participant):
             self.agent.release(trial - self.first)
 
     def rewind(self, tick_base: int) -> None:
-        self.last_tick, self.deferred = tick_base, None
-        if self.observes_joint:
-            self.joint_at[:] = -1
+        self.last_tick = tick_base
 
     def _on_state(self, key: str, payload: bytes) -> None:
         if self.config is None:
@@ -107,12 +98,9 @@ class AgentNode(Participant):
                 raise ProtocolError("stale tick")
             e = columns(msg, STATE_COLUMNS)
             objects = self.codec.arrays(msg.get("objects"), len(e["trial"]))
-            joint = self._joint(e) if self.observes_joint else None
+            joint = self._joint(msg, len(e["trial"])) if self.observes_joint else None
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
-            return
-        if self.observes_joint and joint is None:
-            self.deferred = (key, payload)  # u_{k-1} is still on its way
             return
         fault, actions, sizes = self.agent.observe(
             e["trial"], e["episode"], e["step"], e["evaluation"], e["reward"], e["done"],
@@ -127,39 +115,14 @@ class AgentNode(Participant):
             self.action_key, encode("action", self.keys.run_id, agent=self.ident, tick=tick, **reply)
         )
 
-    def _joint(self, e: dict[str, np.ndarray]) -> np.ndarray | None:
-        """u_{k-1} of each entry (anything at step 0), or None while one is missing.
+    def _joint(self, msg: dict, n: int) -> np.ndarray:
+        """The (n, miners) joint actions u_{k-1} that led to the state's ``n`` entries.
 
         Raises:
-            ProtocolError: an entry's trial is not one of the run's.
+            ProtocolError: the message has none, or not one valid action per miner and entry.
         """
-        slots = e["trial"].astype(np.int64) - self.first
-        if len(slots) and (slots.min() < 0 or slots.max() >= len(self.joint)):
-            raise ProtocolError("unknown or finished trial")
-        at = self.joint_at[slots]
-        waiting = (e["step"] > 0) & (
-            (at[:, 0] != e["episode"]) | (at[:, 1] != e["step"].astype(np.int64) - 1)
-        )
-        return None if waiting.any() else self.joint[slots]
-
-    def _on_joint(self, key: str, payload: bytes) -> None:
         spec = self.config.spec
-        try:
-            msg = decode(payload, "joint", self.keys.run_id)
-            entries = columns(msg, JOINT_COLUMNS)
-            joint = field(msg, "joint", bytes)
-            n = len(entries["trial"])
-            slots = entries["trial"].astype(np.int64) - self.first
-            if len(joint) != n * spec.miners or (n and max(joint) >= spec.n_actions):
-                raise ProtocolError("bad joint message")
-            if n and (slots.min() < 0 or slots.max() >= len(self.joint)):
-                raise ProtocolError("bad joint message")
-        except ProtocolError:
-            self.rejections.add(key, "bad joint message")
-            return
-        self.joint[slots] = np.frombuffer(joint, np.uint8).reshape(n, spec.miners)
-        self.joint_at[slots, 0], self.joint_at[slots, 1] = entries["episode"], entries["step"]
-        if self.deferred is not None:
-            state_key, state_payload = self.deferred
-            self.deferred = None
-            self._on_state(state_key, state_payload)
+        joint = np.frombuffer(field(msg, "joint", bytes), np.uint8)
+        if len(joint) != n * spec.miners or (n and joint.max() >= spec.n_actions):
+            raise ProtocolError("bad joint actions")
+        return joint.reshape(n, spec.miners)

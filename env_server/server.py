@@ -25,10 +25,8 @@ from moomdp.episode import ACTION_FAULTS, Environments, action_fault, joint_acti
 from moomdp.goldmine import Goldmine
 from moomdp.protocol import (
     ACTION_COLUMNS,
-    JOINT_COLUMNS,
     RUNNING,
     ProtocolError,
-    column_bytes,
     columns,
     decode,
     encode,
@@ -89,6 +87,9 @@ class EnvServer(Participant):
         # buffers of a tick: the agents' actions, the joint actions, the entries that ended
         self.reply_actions = np.zeros((len(config.roles), config.trials), np.uint8)
         self.joint = np.zeros((config.trials, config.spec.miners), np.int64)
+        # per slot, the joint action that led to its current state: what a learner over
+        # joint actions (MAQL) learns from, sent with the state
+        self.last_joint = np.zeros((config.trials, config.spec.miners), np.uint8)
         self.ended = np.zeros(config.trials, np.int64)
 
     def new_trial(self, trial: int) -> TrialHandle:
@@ -143,6 +144,8 @@ class EnvServer(Participant):
         self.replies = {}
         self.deadline = time.monotonic() + self.timeout
         entries, objects = self.envs.entries(slots)
+        if self.publish_joint:
+            entries["joint"] = self.last_joint[slots].tobytes()
         self.bus.publish(
             self.keys.state, encode("state", self.keys.run_id, tick=self.tick_no, objects=objects, **entries)
         )
@@ -183,15 +186,7 @@ class EnvServer(Participant):
         )
         if self.publish_joint:
             running = np.flatnonzero(e.done[slots] == RUNNING)
-            if len(running):
-                sent = slots[running]
-                cols = column_bytes(
-                    JOINT_COLUMNS, trial=sent + e.first, episode=e.episode[sent], step=e.step[sent]
-                )
-                u = joint[running].astype(np.uint8).tobytes()
-                self.bus.publish(
-                    self.keys.joint, encode("joint", self.keys.run_id, tick=self.tick_no, joint=u, **cols)
-                )
+            self.last_joint[slots[running]] = joint[running]
         results, following = [], []  # following: ended trials whose next episode is queued
         for i in ended[:n_ended].tolist():
             s = int(slots[i])

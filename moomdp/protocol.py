@@ -21,7 +21,7 @@ from typing import Any
 import msgpack
 import numpy as np
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 MAX_PAYLOAD = 4 * 1024 * 1024
 
 # done flags of a state entry
@@ -34,8 +34,6 @@ STATE_COLUMNS = {"trial": U4, "episode": U4, "step": U4, "evaluation": U1, "rewa
 """The per-entry fields of a state message and their array types."""
 ACTION_COLUMNS = {"actions": U1, "entries": U4}
 """... of an action message: the action, and the agent's stored Q-values in that trial."""
-JOINT_COLUMNS = {"trial": U4, "episode": U4, "step": U4}
-"""... of a joint message, which also has ``joint``: the miners' actions, entry after entry."""
 
 
 class ProtocolError(ValueError):
@@ -86,10 +84,6 @@ class Keys:
     @property
     def actions(self) -> str:
         return f"{self.root}/action/*"
-
-    @property
-    def joint(self) -> str:
-        return f"{self.root}/joint"
 
     @property
     def result(self) -> str:

@@ -4,6 +4,7 @@ and who receives the joint action."""
 import pickle
 import random
 
+import numpy as np
 import pytest
 import zenoh
 from learners import observe, rows, stream
@@ -16,7 +17,7 @@ from moomdp.agent import LearningAgent
 from moomdp.component import serve
 from moomdp.config import RunConfig
 from moomdp.goldmine import EAST, Goldmine
-from moomdp.protocol import RUNNING, STATE_COLUMNS, TERMINAL, columns, decode
+from moomdp.protocol import ACTION_COLUMNS, RUNNING, STATE_COLUMNS, TERMINAL, columns, decode
 from orchestrator.orchestrator import Orchestrator
 
 
@@ -81,9 +82,26 @@ def test_only_maql_nodes_receive_the_joint_action(algorithm):
     nodes = [AgentNode(bus, "t", a) for a in config.agent_ids]
     serve(bus, [Orchestrator(bus, config), env, *nodes])
     keys = {key.rsplit("/", 1)[-1] for owner, key, _ in bus.deliveries if owner in nodes}
-    assert keys == (
-        {"config", "control", "state", "joint"} if algorithm == "maql" else {"config", "control", "state"}
-    )
+    assert keys == {"config", "control", "state"}
+    sent = [decode(p, "state", "t") for o, k, p in bus.deliveries if o is nodes[0] and k.endswith("/state")]
+    assert all(("joint" in m) == (algorithm == "maql") for m in sent) and len(sent) > 50
+    if algorithm == "maql":  # each entry's u_{k-1}: what the agents answered to its last state
+        answers = {}  # (tick, agent) -> actions, in the tick's entry order
+        for owner, key, p in bus.deliveries:
+            if owner is env and "/action/" in key:
+                m = decode(p, "action", "t")
+                answers[m["tick"], m["agent"]] = columns(m, ACTION_COLUMNS)["actions"]
+        trials_of = {m["tick"]: columns(m, STATE_COLUMNS)["trial"].tolist() for m in sent}
+        checked = 0
+        for m in sent:
+            e, tick = columns(m, STATE_COLUMNS), m["tick"]
+            u = np.frombuffer(m["joint"], np.uint8).reshape(-1, 3)
+            for i, (trial, step) in enumerate(zip(e["trial"].tolist(), e["step"].tolist())):
+                if step:
+                    j = trials_of[tick - 1].index(trial)
+                    assert u[i].tolist() == [answers[tick - 1, a][j] for a in config.agent_ids]
+                    checked += 1
+        assert checked > 50
     actions = zenoh.KeyExpr("moomdp/t/action/**")
     assert not any(zenoh.KeyExpr(e).intersects(actions) for owner, e in bus.subscriptions if owner in nodes)
     if algorithm == "saql":  # between two steps of an episode, one miner at most has moved

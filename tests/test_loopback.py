@@ -78,7 +78,7 @@ def test_agent_nodes_never_receive_actions():
     assert not any(zenoh.KeyExpr(e).intersects(actions) for e in agent_exprs)
     received = [(key, msgpack.unpackb(p)) for owner, key, p in bus.deliveries if owner in agents]
     assert {key.rsplit("/", 1)[1] for key, _ in received} == {"config", "control", "state"}
-    assert all(msg["kind"] != "action" and "action" not in msg for _, msg in received)
+    assert all(msg["kind"] != "action" and "action" not in msg and "joint" not in msg for _, msg in received)
     # while the env server did get every agent's actions
     env_keys = {key for owner, key, _ in bus.deliveries if owner is comps[1]}
     assert {f"moomdp/t/action/miner-{i}" for i in range(3)} <= env_keys
