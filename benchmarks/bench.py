@@ -4,9 +4,10 @@
 
 1. the Zenoh round-trip floor: two processes ping-pong on 127.0.0.1 with a payload the
    size of one K = 1 step message, one of them hosting the routing and the other
-   connected to it, as the env server and an agent are in a run;
+   connected to it, as the env server and an agent are in a run; and the same to three
+   echo processes and back (a step's fan-out and fan-in, with no work in it);
 2. the distributed step latency with K = 1 (one trial per message) and its ratio to
-   that floor;
+   that floor and to the fan-out;
 3. environment steps per second, loopback and distributed, K = 1 and K = 70, and the
    distributed / loopback ratio: the median of rounds that alternate the two modes,
    since a shared machine's load changes within minutes;
@@ -55,13 +56,14 @@ def step_message_size() -> int:
     return len(encode("state", "goldmine", tick=123456, objects=objects, **entry))
 
 
-def pong(endpoint: str) -> None:
-    """The far end of the round trip: echo every ping until told to stop."""
+def pong(endpoint: str, ident: str) -> None:
+    """A far end of the round trip: echo every ping on its own key until told to stop."""
     from moomdp.zenoh_bus import ZenohBus, zenoh_config
 
     bus = ZenohBus(zenoh_config("client", [endpoint]))
     done = []
-    bus.subscribe(PING, lambda k, p: done.append(1) if p == b"stop" else bus.publish(PONG, p), stream=True)
+    reply = f"{PONG}/{ident}"
+    bus.subscribe(PING, lambda k, p: done.append(1) if p == b"stop" else bus.publish(reply, p), stream=True)
     try:
         while not done:
             bus.dispatch(0.1)
@@ -69,20 +71,20 @@ def pong(endpoint: str) -> None:
         bus.close()
 
 
-def round_trip_floor(n: int) -> tuple[float, int]:
-    """Median round trip (s) between this process, which routes, and an echo, and the
-    payload's size."""
+def round_trip_floor(n: int, echoes: int = 1) -> tuple[float, int]:
+    """Median round trip (s) between this process, which routes, and ``echoes`` echo
+    processes (a round ends when all have answered), and the payload's size."""
     from moomdp.zenoh_bus import ZenohBus, zenoh_config
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     bus = ZenohBus(zenoh_config("router", listen=[endpoint]))
-    echo = subprocess.Popen([sys.executable, __file__, "--pong", endpoint])
+    procs = [subprocess.Popen([sys.executable, __file__, "--pong", endpoint, str(i)]) for i in range(echoes)]
     try:
-        got: list[bytes] = []
-        bus.subscribe(PONG, lambda k, p: got.append(p), stream=True)
+        got: set[str] = set()
+        bus.subscribe(f"{PONG}/*", lambda k, p: got.add(k), stream=True)
         payload = b"x" * step_message_size()
         deadline = time.monotonic() + 10
-        while not got and time.monotonic() < deadline:  # until the echo is subscribed
+        while len(got) < echoes and time.monotonic() < deadline:  # until every echo is subscribed
             bus.publish(PING, payload)
             bus.dispatch(0.05)
         times = []
@@ -90,13 +92,14 @@ def round_trip_floor(n: int) -> tuple[float, int]:
             got.clear()
             start = time.perf_counter()
             bus.publish(PING, payload)
-            while not got:
+            while len(got) < echoes:
                 bus.dispatch(1.0)
             times.append(time.perf_counter() - start)
         return statistics.median(times), len(payload)
     finally:
         bus.publish(PING, b"stop")
-        echo.wait(10)
+        for proc in procs:
+            proc.wait(10)
         bus.close()
 
 
@@ -221,15 +224,17 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="short runs everywhere")
     p.add_argument("--png", type=Path, default=Path("benchmarks/scaling.png"))
-    p.add_argument("--pong", metavar="ENDPOINT", help=argparse.SUPPRESS)
+    p.add_argument("--pong", nargs=2, metavar=("ENDPOINT", "ID"), help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.pong:
-        pong(args.pong)
+        pong(*args.pong)
         return
     quick = args.quick
 
     floor, size = round_trip_floor(500 if quick else 3000)
-    print(f"1. Zenoh round-trip floor ({size}-byte payload, two processes): {floor * 1e3:.3f} ms median")
+    fan_out = round_trip_floor(500 if quick else 3000, echoes=3)[0]
+    print(f"1. Zenoh round-trip floor ({size}-byte payload, two processes): {floor * 1e3:.3f} ms median;")
+    print(f"   to three processes and back, as a step's messages go: {fan_out * 1e3:.3f} ms")
 
     rounds = 1 if quick else 3
     configs = {
@@ -245,7 +250,10 @@ def main() -> None:
         for k, c in configs.items()
     }
     latency = 1 / statistics.median(d for _, d in rates[1])
-    print(f"2. distributed step latency, K = 1: {latency * 1e3:.3f} ms = {latency / floor:.1f} x the floor")
+    print(
+        f"2. distributed step latency, K = 1: {latency * 1e3:.3f} ms = {latency / floor:.1f} x the floor"
+        f" ({latency / fan_out:.1f} x the fan-out)"
+    )
     print(f"3. env steps/s, medians of {rounds} rounds, each running loopback then distributed")
     print("   K        loopback   distributed   distributed/loopback (per round)")
     for k, runs in rates.items():
