@@ -34,6 +34,9 @@ class Bus(ABC):
 
     dropped: int = 0
     """Samples dropped because the dispatch queue was full."""
+    routes: bool = False
+    """Whether this bus is the router the other components meet at, so that closing it
+    cuts them off from each other."""
 
     @abstractmethod
     def publish(self, key: str, payload: bytes) -> None:

@@ -71,8 +71,9 @@ class Participant(Component):
     It announces itself with a liveliness token, adopts the first run configuration
     it receives and acknowledges it on ``ready`` (again on every republication, in
     case the orchestrator missed it), refuses a different one, and ends on the
-    orchestrator's stop, on its abort, or when the orchestrator's token disappears
-    (with checkpoints on, only if it is not back within the timeout). On the
+    orchestrator's stop (one that routes, once the orchestrator has left too), on its
+    abort, or when the orchestrator's token disappears (with checkpoints on, only if
+    it is not back within the timeout). On the
     orchestrator's ``checkpoint`` it writes its state to ``state_dir`` and acknowledges
     with the file's checksum; on ``restore`` it rolls back to such a file.
     """
@@ -81,6 +82,7 @@ class Participant(Component):
         self.bus = bus
         self.state_dir = (state_dir or Path("moomdp-state")) / run_id / self.ident
         self.orchestrator_gone = 0.0  # when its token disappeared, while we wait for it
+        self.stopped = 0.0  # when told to stop, by a component that routes and so stays
         self.keys = Keys(run_id)
         self.timeout = timeout
         self.log = logging.getLogger(f"moomdp.{self.ident}")
@@ -177,7 +179,11 @@ class Participant(Component):
             self.rejections.add(key, exc.reason)
             return
         if cmd == "stop":
-            self.finished = True
+            if self.stopped:
+                return
+            # The router stays until the orchestrator, which leaves last, has gone: the
+            # stop may still be on its way to the others through it.
+            self.finished, self.stopped = not self.bus.routes, time.monotonic()
             dropped = self.bus.dropped
             report = encode(
                 "report", self.keys.run_id, id=self.ident, rejected=self.rejections.summary(), dropped=dropped
@@ -203,6 +209,8 @@ class Participant(Component):
     def _on_orchestrator(self, key: str, alive: bool) -> None:
         if alive:
             self.orchestrator_gone = 0.0
+        elif self.stopped:
+            self.finished = True
         elif not self.finished:
             if not (self.config and self.config.checkpoint_every):
                 raise RunError("the orchestrator left the run before it ended")
@@ -210,6 +218,8 @@ class Participant(Component):
             self.log.warning("the orchestrator left; waiting %g s for it to resume the run", self.timeout)
 
     def tick(self, now: float) -> None:
+        if self.stopped and now - self.stopped > self.timeout:
+            self.finished = True  # the orchestrator has had its time to leave
         if self.orchestrator_gone and now - self.orchestrator_gone > self.timeout:
             raise RunError(f"the orchestrator left the run and was not back within {self.timeout:g} s")
         if self.config is None and now - self._born > self.timeout:

@@ -88,6 +88,7 @@ class ZenohBus(Bus):
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._declared: list = []
         self.dropped = 0
+        self.routes = config.get_json("mode") == '"router"'
         self.spin = spin
         self._busy = False  # the last dispatch ran handlers: traffic is flowing
 

@@ -299,3 +299,18 @@ def test_the_env_server_takes_one_episode_ahead_at_most():
     episodes((1, 2, 0, 0))  # trial 1's next is episode 1
     assert env.rejections.counts[("moomdp/t/episodes", "episode out of order")] == 3
     assert env.queued == {0: (1, True, 0)}
+
+
+@pytest.mark.parametrize("routes", [False, True])
+def test_a_component_that_routes_stays_until_the_orchestrator_has_left(routes):
+    """Its session is the others' router: leaving at the stop could cut them off from
+    the stop itself, so it waits for the orchestrator, which leaves last."""
+    bus = LoopbackBus()
+    bus.routes = routes
+    config = RunConfig(run_id="t", trials=1, episodes=20, eval_every=10)
+    env = EnvServer(bus, "t")
+    serve(bus, [Orchestrator(bus, config), *(AgentNode(bus, "t", a) for a in config.agent_ids)])
+    assert env.finished is not routes
+    bus._withdraw(Keys("t").alive("orchestrator", "orchestrator"))  # its session closes
+    bus.dispatch(0.0)
+    assert env.finished
