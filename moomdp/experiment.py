@@ -36,9 +36,10 @@ LOOPBACK_CHUNK, LOOPBACK_WORKERS = 10, 2
 cores busy."""
 DISTRIBUTED_WORKERS = 1
 """Distributed runs at once. A lockstep tick costs about the same whatever its batch,
-so a distributed run takes every trial of its algorithm (70 DOO-Q trials in 443 s,
-against about 40 min in chunks of 10; DQL's 70 in one run take about 4 GB per agent).
-A second run at once gains nothing on two cores: each then runs at half speed."""
+so a distributed run takes every trial of its algorithm (70 DOO-Q trials in 391 s,
+against about 40 min in chunks of 10; DQL's 70 in one run peak at 3.1 GB per agent).
+A second run at once gains little on two cores: two DQL runs at once ran at half
+speed each."""
 
 CHECKED = """## What was checked
 
