@@ -78,10 +78,10 @@ class QTable:
         need = rows + max(0, n - free)
         if need > len(self.owner):
             capacity = _grown(len(self.owner), need)
-            for array, fill in ((self.keys, 0), (self.owner, EMPTY), (self.best, 0.0),
-                                (self.policy, EMPTY), (self.free, 0)):  # fmt: skip
+            values = (self.head, EMPTY) if self.sparse else (self.q, UNSEEN)
+            per_row = (self.keys, 0), (self.owner, EMPTY), (self.best, 0.0), (self.policy, EMPTY)
+            for array, fill in (*per_row, (self.free, 0), values):
                 _extend(array, capacity, fill)
-            _extend(self.head, capacity, EMPTY) if self.sparse else _extend(self.q, capacity, UNSEEN)
         elif cells + n <= len(self.index) // 2:
             return
         self.index = np.full(_index_size(len(self.owner)), EMPTY, np.int32)

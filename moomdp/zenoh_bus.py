@@ -72,9 +72,8 @@ class ZenohBus(Bus):
     Samples of an ordinary subscription come through a callback, which holds the
     interpreter lock on Zenoh's callback thread to enqueue them, so all of them keep
     one order. A stream's samples wait in a Zenoh channel that :meth:`dispatch` reads
-    directly: no thread hop and no lock handed over per sample, which is most of what a
-    message costs a process here (a fan-out to three processes and back measured
-    about 20% faster).
+    directly: no thread hop and no lock handed over per sample (a fan-out to three
+    processes and back through a router went from about 460 to 395 µs).
     """
 
     def __init__(self, config: zenoh.Config, spin: float = SPIN) -> None:
