@@ -67,7 +67,10 @@ class EnvServer(Participant):
         self.replies: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # agent -> (actions, entries)
         self.deadline = 0.0
         self.heartbeat = 0.0
-        bus.subscribe(self.keys.episodes, self._on_episodes)
+        # Both are streams (see Bus.subscribe): the orchestrator sends episode commands
+        # only once the configuration, a checkpoint or a rollback it waits on is acked,
+        # so nothing they could overtake matters to them.
+        bus.subscribe(self.keys.episodes, self._on_episodes, stream=True)
         bus.subscribe(self.keys.actions, self._on_action, stream=True)
 
     def configure(self, config: RunConfig) -> None:

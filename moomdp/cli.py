@@ -81,7 +81,7 @@ def _add_spin(p: argparse.ArgumentParser) -> None:
         type=float,
         metavar="MS",
         help="while messages flow, poll this long for the next one before sleeping: faster "
-        "lockstep steps for some CPU; 0 sleeps at once (default: 2; watch: 0)",
+        "lockstep steps for some CPU; 0 sleeps at once (default: 2; orchestrator and watch: 0)",
     )
 
 
@@ -299,7 +299,9 @@ def _cmd_orchestrator(args: argparse.Namespace) -> None:
         )
 
     with _progress(config) as bar:
-        orch = run_on_zenoh(make, _open_bus(args))
+        # The orchestrator hears from the lockstep once per episode end, not per step:
+        # polling would only take cores from the env server and the agents.
+        orch = run_on_zenoh(make, _open_bus(args, lockstep=False))
     write_outputs(args.out, config, orch.rows, orch.summary())
 
 

@@ -125,7 +125,8 @@ def run_processes(
     without, at the env server, which then routes the steps itself: a step
     then crosses one link each way instead of two.
     ``started`` gets the processes by name once all are running (for measurements);
-    ``bus_flags`` go to every component (``--spin-ms``).
+    ``bus_flags`` go to the components in the lockstep, the env server and the agents
+    (``--spin-ms``).
 
     Raises:
         RunError: a process failed (named), or a wait timed out.
@@ -134,22 +135,23 @@ def run_processes(
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     port = int(endpoint.rsplit(":", 1)[1])
-    common = ["--run-id", config.run_id, "--timeout", str(timeout), *bus_flags]
+    common = ["--run-id", config.run_id, "--timeout", str(timeout)]
     bus_args = [*common, "--connect", endpoint]
+    lockstep = [*bus_args, *bus_flags]
     state = ["--state-dir", str(out / "state")]
     procs: dict[str, subprocess.Popen] = {}
     try:
         if config.checkpoint_every:
             procs["router"] = cli_process(["router", "--listen", endpoint])
             wait_for_port(port, timeout, procs["router"])
-            env_server = ["env-server", *bus_args, *state]
+            env_server = ["env-server", *lockstep, *state]
         else:
-            env_server = ["env-server", *common, "--listen", endpoint, *state]
+            env_server = ["env-server", *common, *bus_flags, "--listen", endpoint, *state]
             procs["env-server"] = cli_process(env_server)
             wait_for_port(port, timeout, procs["env-server"], "the env server")
         commands = {
             "env-server": env_server,
-            **{agent: ["agent", "--agent", agent, *bus_args, *state] for agent in config.agent_ids},
+            **{agent: ["agent", "--agent", agent, *lockstep, *state] for agent in config.agent_ids},
             "orchestrator": ["orchestrator", *bus_args, *config_flags(config), "--out", str(out)],
         }
         for name, command in commands.items():

@@ -18,8 +18,9 @@ A lockstep step wakes every process several times; on a virtual machine a core t
 went idle takes a few hundred microseconds to wake, and polling (yielding the core to
 any thread that can run) keeps it awake between the messages of a step."""
 NAP = 0.0005
-"""Seconds a sleeping bus waits for a sample of its other subscriptions before it looks
-at its streams again: how late a stream sample can be seen after a quiet spell."""
+"""Seconds a sleeping bus with streams waits for a sample of its other subscriptions
+before it looks at its streams again: how late a stream sample can be seen after a
+quiet spell."""
 MAX_QUEUED = 100_000
 """Samples waiting for dispatch before new ones are dropped (a stream's sender is held
 back instead). Lockstep traffic keeps a handful in flight, so only a flood gets here;
@@ -149,8 +150,10 @@ class ZenohBus(Bus):
             if now < spin_until:
                 os.sched_yield()
                 continue
+            # with streams to look at, wake every NAP; without, sleep until a sample
+            nap = min(NAP, deadline - now) if self._streams else deadline - now
             try:
-                handler, key, arg = self._queue.get(timeout=min(NAP, deadline - now))
+                handler, key, arg = self._queue.get(timeout=nap)
             except queue.Empty:
                 continue
             handler(key, arg)
@@ -159,16 +162,13 @@ class ZenohBus(Bus):
 
     def _run_waiting(self) -> int:
         """Run every delivery waiting now, streams' and others'; return how many."""
-        ran = 0
+        ran, waiting = 0, self._queue
         while True:
             before = ran
-            try:
-                while True:
-                    handler, key, arg = self._queue.get_nowait()
-                    handler(key, arg)
-                    ran += 1
-            except queue.Empty:
-                pass
+            while not waiting.empty():  # not get_nowait: an exception per poll costs
+                handler, key, arg = waiting.get_nowait()
+                handler(key, arg)
+                ran += 1
             for sub, handler in self._streams:
                 while (sample := sub.try_recv()) is not None:
                     handler(str(sample.key_expr), sample.payload.to_bytes())
