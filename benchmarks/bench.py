@@ -2,6 +2,9 @@
 
     python benchmarks/bench.py [--quick] [--png scaling.png]
 
+0. the machine's speed at plain CPython (the best time of ``sum(range(1000))``): a
+   yardstick for absolute rates measured on different days or machines, as the
+   runtime's own work is mostly interpreter time;
 1. the Zenoh round-trip floor: two processes ping-pong on 127.0.0.1 with a payload the
    size of one K = 1 step message, one of them hosting the routing and the other
    connected to it, as the env server and an agent are in a run; and the same to three
@@ -34,6 +37,7 @@ import sys
 import tempfile
 import threading
 import time
+import timeit
 from pathlib import Path
 
 from moomdp import compiled
@@ -87,19 +91,27 @@ def round_trip_floor(n: int, echoes: int = 1) -> tuple[float, int]:
         while len(got) < echoes and time.monotonic() < deadline:  # until every echo is subscribed
             bus.publish(PING, payload)
             bus.dispatch(0.05)
+        if len(got) < echoes:
+            missing = echoes - len(got)
+            raise SystemExit(f"bench: {missing} of {echoes} echo processes did not answer within 10 s")
         times = []
         for _ in range(n):
             got.clear()
             start = time.perf_counter()
             bus.publish(PING, payload)
             while len(got) < echoes:
-                bus.dispatch(1.0)
+                if bus.dispatch(1.0) == 0 and time.perf_counter() - start > 10:
+                    raise SystemExit("bench: an echo process stopped answering for 10 s")
             times.append(time.perf_counter() - start)
         return statistics.median(times), len(payload)
     finally:
         bus.publish(PING, b"stop")
         for proc in procs:
-            proc.wait(10)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
         bus.close()
 
 
@@ -220,6 +232,11 @@ def plot_scaling(rows, path: Path) -> None:
     fig.savefig(path, dpi=100)
 
 
+def interpreter_speed() -> float:
+    """Seconds of the fastest of 5 repeats of ``sum(range(1000))``."""
+    return min(timeit.repeat("sum(range(1000))", number=10_000, repeat=5)) / 10_000
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="short runs everywhere")
@@ -231,6 +248,7 @@ def main() -> None:
         return
     quick = args.quick
 
+    print(f"0. this machine runs sum(range(1000)) in {interpreter_speed() * 1e6:.1f} us (CPython)")
     floor, size = round_trip_floor(500 if quick else 3000)
     fan_out = round_trip_floor(500 if quick else 3000, echoes=3)[0]
     print(f"1. Zenoh round-trip floor ({size}-byte payload, two processes): {floor * 1e3:.3f} ms median;")
