@@ -114,7 +114,7 @@ def parser() -> argparse.ArgumentParser:
     exp.add_argument(
         "--chunk",
         help="trials per run, the unit of resumption: N, or ALGORITHM=N for one, comma-separated "
-        "(default: 10 with --loopback; else every trial in one run, DQL 35 at a time for memory)",
+        "(default: 10 with --loopback; else every trial of an algorithm in one run)",
     )
     exp.add_argument(
         "--workers", type=int, help="runs at once, for the cores (default: 2 with --loopback, else 1)"

@@ -36,6 +36,10 @@ from moomdp.schedule import trial_schedule
 
 REANNOUNCE = 0.5
 REPORT_GRACE = 2.0
+DEPARTURE_GRACE = 0.5
+"""Seconds from the first departure from a run that cannot recover until the
+orchestrator ends it: when the router goes (an env server that routes the run),
+everyone's token goes with it, one delivery each, and the error names them all."""
 
 
 class Orchestrator(Component):
@@ -69,9 +73,8 @@ class Orchestrator(Component):
         self.stopping = 0.0  # when the stop (or abort) was first sent
         self.awaiting_reports = False  # after a stop: each component's report comes last
         self.all_left = 0.0  # when the last component left
-        # who left a run that cannot recover, told at the next tick: when the router goes
-        # (an env server that routes the run), everyone leaves at once
-        self.left: list[str] = []
+        self.left: list[str] = []  # who left a run that cannot recover
+        self.first_left = 0.0  # when the first of them did
         self.pending = list(config.trial_numbers)  # trials not started, in order
         self.next_episode: dict[int, int] = {}  # trials in flight -> episode awaited
         # trials in flight -> the last episode commanded: one ahead of the one awaited, so
@@ -126,6 +129,7 @@ class Orchestrator(Component):
         elif self.running and self.expected.get(ident) == role:
             if not self.config.checkpoint_every:
                 self.left.append(f"{ident} ({role})")
+                self.first_left = self.first_left or time.monotonic()
                 return
             self.log.warning("%s left; pausing until it is back, then rolling back", ident)
             self.ready.discard(ident)
@@ -385,7 +389,7 @@ class Orchestrator(Component):
         self.finished = not self.awaiting_reports or reported or waited
 
     def tick(self, now: float) -> None:
-        if self.left:
+        if self.left and now - self.first_left >= DEPARTURE_GRACE:
             raise RunError(f"{', '.join(self.left)} left the run before it ended")
         if self.stopping:
             self._check_done()

@@ -49,12 +49,16 @@ def test_processes_run_the_package_the_command_started_from(tmp_path, loopback_c
 @pytest.mark.parametrize("checkpoints", [False, True])
 def test_the_env_server_routes_a_run_unless_it_takes_checkpoints(tmp_path, loopback_csv, checkpoints):
     """A run that can survive a dead component meets at a router process, which
-    outlives any of them; one that cannot meets at the env server, one hop shorter."""
+    outlives any of them; one that cannot meets at the env server, one hop shorter.
+    Only the lockstep polls: the orchestrator is not given ``--spin-ms``."""
     flags = [*SMALL, *(["--checkpoint-every", "20"] if checkpoints else [])]
-    names = []
-    run_processes(config_from_args(parser().parse_args(["run", *flags])), tmp_path, 60.0, names.extend)
+    procs = {}
+    config = config_from_args(parser().parse_args(["run", *flags]))
+    run_processes(config, tmp_path, 60.0, procs.update, bus_flags=["--spin-ms", "1"])
     components = ["env-server", "miner-0", "miner-1", "miner-2", "orchestrator"]
-    assert sorted(names) == sorted(components + ["router"] * checkpoints)
+    assert sorted(procs) == sorted(components + ["router"] * checkpoints)
+    polling = sorted(name for name, proc in procs.items() if "--spin-ms" in proc.args)
+    assert polling == ["env-server", "miner-0", "miner-1", "miner-2"]
     assert (tmp_path / "results.csv").read_text() == loopback_csv
 
 
