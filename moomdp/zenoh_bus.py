@@ -83,6 +83,14 @@ class ZenohBus(Bus):
             self._session = zenoh.open(config)
         except zenoh.ZError as exc:
             raise BusError(f"cannot open a Zenoh session: {_first_line(exc)}") from None
+        except BaseException as exc:  # pyo3's PanicException derives from BaseException
+            if type(exc).__name__ != "PanicException":
+                raise
+            # e.g. a malformed ZENOH_RUNTIME, which Zenoh reads when it opens its first session
+            raise BusError(
+                f"cannot open a Zenoh session: Zenoh panicked ({_first_line(exc)[:100]}); "
+                "check the ZENOH_* environment variables"
+            ) from None
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._streams: list[tuple[zenoh.Subscriber, Handler]] = []
         self._publishers: dict[str, zenoh.Publisher] = {}

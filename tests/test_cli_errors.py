@@ -1,5 +1,7 @@
 """A user's mistake or a missing peer: one clear line, a non-zero exit, no hang."""
 
+import os
+
 from conftest import moomdp, one_line_error, spawn
 
 from moomdp.launch import free_port
@@ -21,6 +23,16 @@ def test_out_of_range_value():
     done = moomdp("run", "--loopback", "--trials", "0")
     assert done.returncode == 1
     assert one_line_error(done, done.stderr) == "moomdp run: error: trials must be at least 1"
+
+
+def test_a_malformed_zenoh_environment_variable():
+    """Zenoh panics on a ZENOH_RUNTIME it cannot parse: one line that points at it."""
+    env = {**os.environ, "ZENOH_RUNTIME": ""}
+    done = moomdp("env-server", "--listen", f"tcp/127.0.0.1:{free_port()}", timeout=30, env=env)
+    assert done.returncode == 1
+    line = one_line_error(done, done.stderr)
+    assert line.startswith("moomdp env-server: error: cannot open a Zenoh session: Zenoh panicked ("), line
+    assert line.endswith("check the ZENOH_* environment variables"), line
 
 
 def test_negative_spin():
