@@ -28,7 +28,10 @@ def test_out_of_range_value():
 def test_a_malformed_zenoh_environment_variable():
     """Zenoh panics on a ZENOH_RUNTIME it cannot parse: one line that points at it."""
     env = {**os.environ, "ZENOH_RUNTIME": ""}
-    done = moomdp("env-server", "--listen", f"tcp/127.0.0.1:{free_port()}", timeout=30, env=env)
+    # --timeout 5: should Zenoh ever accept the value, the server ends on its own with
+    # another error instead of outliving the test's wait
+    listen = f"tcp/127.0.0.1:{free_port()}"
+    done = moomdp("env-server", "--listen", listen, "--timeout", "5", timeout=30, env=env)
     assert done.returncode == 1
     line = one_line_error(done, done.stderr)
     assert line.startswith("moomdp env-server: error: cannot open a Zenoh session: Zenoh panicked ("), line
