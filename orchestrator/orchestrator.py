@@ -85,6 +85,7 @@ class Orchestrator(Component):
         self.rows: list[Row] = []
         self.reports: dict[str, dict] = {}
         self.env_steps = 0
+        self.trial_steps: Counter[int] = Counter()  # a run lasts as long as its longest trial
         self.episodes_done = 0
         self.run_time = (0.0, 0.0)  # start and end of the running phase
         self.announced = 0.0
@@ -230,6 +231,7 @@ class Orchestrator(Component):
             "wall_time": {str(t): s for t, s in self.wall_time.items()},
             "rows": [list(astuple(r)) for r in self.rows],
             "env_steps": self.env_steps,
+            "trial_steps": {str(t): n for t, n in self.trial_steps.items()},
             "episodes_done": self.episodes_done,
             "next_checkpoint": self.next_checkpoint,
         }
@@ -244,6 +246,7 @@ class Orchestrator(Component):
         self.wall_time = {int(t): s for t, s in state["wall_time"].items()}
         self.rows = [Row(*r) for r in state["rows"]]
         self.env_steps, self.episodes_done = state["env_steps"], state["episodes_done"]
+        self.trial_steps = Counter({int(t): n for t, n in state.get("trial_steps", {}).items()})
         self.next_checkpoint = state["next_checkpoint"]
         self.outstanding = Counter()
         if self.progress is not None:
@@ -334,6 +337,7 @@ class Orchestrator(Component):
             if not self.outstanding[trial]:
                 del self.outstanding[trial]
             self.env_steps += steps
+            self.trial_steps[trial] += steps
             self.episodes_done += 1
             if e.evaluation:
                 row = Row(self.config.algorithm, trial, e.learned, steps, ret, disc, entries)
@@ -432,6 +436,7 @@ class Orchestrator(Component):
             "run_seconds": round(seconds, 3),
             "env_steps_per_second": round(self.env_steps / seconds, 1) if seconds else None,
             "trial_seconds": {str(t): round(s, 3) for t, s in sorted(self.wall_time.items())},
+            "trial_steps": {str(t): n for t, n in sorted(self.trial_steps.items())},
             "rejected_messages": {"orchestrator": self.rejections.summary()}
             | {ident: r["rejected"] for ident, r in sorted(self.reports.items())},
             "dropped_messages": {ident: r["dropped"] for ident, r in sorted(self.reports.items())},
