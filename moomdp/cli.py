@@ -117,7 +117,9 @@ def parser() -> argparse.ArgumentParser:
         "(default: 10 with --loopback; else every trial of an algorithm in one run)",
     )
     exp.add_argument(
-        "--workers", type=int, help="runs at once, for the cores (default: 2 with --loopback, else 1)"
+        "--workers",
+        type=int,
+        help="runs at once, for the cores (default: 2 with --loopback; else 1, and a SAQL run beside it)",
     )
     _add_timeout(exp, 60.0)
     _add_spin(exp)
@@ -260,7 +262,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
 
 
 def _cmd_experiment(args: argparse.Namespace) -> None:
-    from moomdp.experiment import DISTRIBUTED_WORKERS, LOOPBACK_WORKERS, chunk_sizes, run_experiment
+    from moomdp.experiment import LOOPBACK_WORKERS, PAIRED, chunk_sizes, run_experiment
 
     base = config_from_args(args)
     algorithms = [a for a in args.algorithms.split(",") if a]
@@ -270,7 +272,7 @@ def _cmd_experiment(args: argparse.Namespace) -> None:
     chunk = chunk_sizes(args.chunk, algorithms, base.trials, args.loopback)
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers must be at least 1")
-    workers = args.workers or (LOOPBACK_WORKERS if args.loopback else DISTRIBUTED_WORKERS)
+    workers = args.workers or (LOOPBACK_WORKERS if args.loopback else PAIRED)
     flags = ["--timeout", str(args.timeout), *_spin_flags(args)]
     run_experiment(base, algorithms, args.out, args.loopback, chunk, workers, flags)
     reports = "results.csv, figure2_discounted_return.png, figure3_steps.png, table2.md, summary.md"

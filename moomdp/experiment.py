@@ -2,8 +2,9 @@
 
 The trials of each algorithm run in chunks, each chunk a ``moomdp run`` of its own
 (loopback or distributed) in ``DIR/<algorithm>/trials-<a>-<b>/``, up to ``workers`` at
-once so the trials spread over the cores, the longest first (:data:`LONGEST_FIRST`) so
-that the last ones to finish are short. A chunk whose results.csv is there with the
+once so the trials spread over the cores (distributed, by default one at a time with a
+single-agent run beside it: :data:`PAIRED`), the longest first (:data:`LONGEST_FIRST`)
+so that the last ones to finish are short. A chunk whose results.csv is there with the
 same configuration is not run again, so an interrupted experiment resumes where it
 stopped. Trial i has the same base state and generators in every chunking, so the
 merged results do not depend on the chunk size or the number of workers.
@@ -34,12 +35,14 @@ single moves)."""
 LOOPBACK_CHUNK, LOOPBACK_WORKERS = 10, 2
 """Trials per loopback run, and runs at once: small chunks, two at a time, keep both
 cores busy."""
-DISTRIBUTED_WORKERS = 1
-"""Distributed runs at once. A lockstep tick costs about the same whatever its batch,
-so a distributed run takes every trial of its algorithm (70 DOO-Q trials in 391 s,
-against about 40 min in chunks of 10; DQL's 70 in one run peak at 3.1 GB per agent).
-A second run at once gains little on two cores: two DQL runs at once ran at half
-speed each."""
+PAIRED = 0
+"""``workers`` of a distributed experiment by default: one run at a time, and a run of a
+single agent node (SAQL's) beside it. A lockstep tick costs about the same whatever its
+batch, so a distributed run takes every trial of its algorithm (70 DOO-Q trials in
+391 s, against about 40 min in chunks of 10; DQL's 70 in one run peak at 3.1 GB per
+agent). Two runs of three agents at once gain nothing on two cores (two DQL runs ran
+at half speed each), but a SAQL run, three processes and one of them an agent, fits
+beside one: the pair did 24-36% more steps in total than either alone."""
 
 CHECKED = """## What was checked
 
@@ -113,6 +116,21 @@ def longest_first(todo: Sequence[tuple[RunConfig, Path]]) -> list[tuple[RunConfi
     return sorted(todo, key=lambda item: (LONGEST_FIRST.index(item[0].algorithm), item[0].first_trial))
 
 
+def startable(
+    todo: Sequence[tuple[RunConfig, Path]], running: Sequence[RunConfig], workers: int
+) -> int | None:
+    """Index in ``todo`` of the run to start now beside ``running``, if any (``workers``
+    runs at once, or with :data:`PAIRED` one run and a single-agent run beside it)."""
+    if workers != PAIRED:
+        return 0 if todo and len(running) < workers else None
+    if not running:
+        return 0 if todo else None
+    if len(running) == 1:
+        beside_one = len(running[0].roles) == 1
+        return next((i for i, (part, _) in enumerate(todo) if beside_one or len(part.roles) == 1), None)
+    return None
+
+
 def _done(out: Path, config: RunConfig) -> bool:
     try:
         return (
@@ -152,8 +170,8 @@ def run_experiment(
     finished = 0
     try:
         while todo or running:
-            while todo and len(running) < workers:
-                part, where = todo.pop(0)
+            while (next_run := startable(todo, [item[1] for item in running], workers)) is not None:
+                part, where = todo.pop(next_run)
                 where.mkdir(parents=True, exist_ok=True)
                 args = [
                     "run",

@@ -6,7 +6,7 @@ from pathlib import Path
 from conftest import moomdp
 
 from moomdp.config import RunConfig
-from moomdp.experiment import chunk_sizes, chunks, longest_first
+from moomdp.experiment import PAIRED, chunk_sizes, chunks, longest_first, startable
 from moomdp.launch import run_loopback
 from moomdp.results import read_results
 
@@ -49,6 +49,17 @@ def test_the_longest_chunks_start_first_in_trial_order():
     ]
     order = [str(where) for _, where in longest_first(todo)]
     assert order == ["dql0", "dql10", "dooq0", "dooq10", "maql0", "maql10", "saql0", "saql10"]
+
+
+def test_a_distributed_experiment_runs_a_single_agent_run_beside_one_other():
+    todo = [(RunConfig(algorithm=alg), Path(alg)) for alg in ("dql", "dooq", "maql", "saql")]
+    dql, saql = todo[0][0], todo[3][0]
+    assert startable(todo, [], PAIRED) == 0
+    assert startable(todo, [dql], PAIRED) == 3  # SAQL's one agent beside DQL's three
+    assert startable(todo[:3], [dql], PAIRED) is None  # never two runs of three agents
+    assert startable(todo[:3], [saql], PAIRED) == 0
+    assert startable(todo, [dql, saql], PAIRED) is None
+    assert startable(todo, [dql], 2) == 0 and startable(todo, [dql, saql], 2) is None
 
 
 def test_a_chunk_gives_the_rows_of_those_trials_in_a_whole_run():
