@@ -217,10 +217,12 @@ def test_missing_component_times_out_naming_it():
 
 
 def test_learning_cap_truncates_learning_episodes():
-    config = RunConfig(run_id="t", trials=1, episodes=20, eval_every=10, learn_cap=3, seed=1)
+    config = RunConfig(run_id="t", trials=2, episodes=20, eval_every=10, learn_cap=3, seed=1)
     orch = run_loopback(config)
-    assert orch.episodes_done == 22
-    assert orch.env_steps - sum(r.steps for r in orch.rows) == 20 * 3  # every learning episode cut at 3
+    assert orch.episodes_done == 2 * 22
+    for trial in (0, 1):  # every learning episode cut at 3
+        evaluations = sum(r.steps for r in orch.rows if r.trial == trial)
+        assert orch.summary()["trial_steps"][str(trial)] == 20 * 3 + evaluations
 
 
 def test_a_component_of_another_schema_or_configuration_is_named_when_refused():
