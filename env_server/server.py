@@ -79,7 +79,9 @@ class EnvServer(Participant):
         self.action_range = {r.id: r.n_actions for r in config.roles}
         self.publish_joint = any(r.observes_joint for r in config.roles)
         self.codec = StateCodec.of(domain)
-        self.envs = Environments(domain, self.codec, config.seed, config.first_trial, config.trials)
+        self.envs = Environments(
+            domain, self.codec, config.seed, config.first_trial, config.slots, config.trials
+        )
         # agent a's action u moves miner agent_miner[a, u] by agent_move[a, u]
         width = max(r.n_actions for r in config.roles)
         self.agent_miner = np.zeros((len(config.roles), width), np.int64)
@@ -88,12 +90,12 @@ class EnvServer(Participant):
             for u in range(role.n_actions):
                 self.agent_miner[a, u], self.agent_move[a, u] = role.moves(u)
         # buffers of a tick: the agents' actions, the joint actions, the entries that ended
-        self.reply_actions = np.zeros((len(config.roles), config.trials), np.uint8)
-        self.joint = np.zeros((config.trials, config.spec.miners), np.int64)
+        self.reply_actions = np.zeros((len(config.roles), config.slots), np.uint8)
+        self.joint = np.zeros((config.slots, config.spec.miners), np.int64)
         # per slot, the joint action that led to its current state: what a learner over
         # joint actions (MAQL) learns from, sent with the state
-        self.last_joint = np.zeros((config.trials, config.spec.miners), np.uint8)
-        self.ended = np.zeros(config.trials, np.int64)
+        self.last_joint = np.zeros((config.slots, config.spec.miners), np.uint8)
+        self.ended = np.zeros(config.slots, np.int64)
 
     def new_trial(self, trial: int) -> TrialHandle:
         slot = trial - self.config.first_trial

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from moomdp import dooq, mt19937, qlearning
-from moomdp.algorithms import ALPHA
+from moomdp.algorithms import ALPHA, roles
 from moomdp.codec import StateCodec
 from moomdp.compiled import kernel
 from moomdp.config import RunConfig
@@ -27,9 +27,11 @@ from moomdp.seeding import generator
 KEY_CLASSES = ("miner", "gold")
 
 # columns of LearningAgent.track: the last (episode, step) observed, the (s̃, a) still
-# to learn from (PREV_ROW EMPTY: none), and the last tick with an entry of the trial
-# (a second entry in one tick is a duplicate)
-EPISODE, STEP, PREV_ROW, PREV_ACTION, SEEN = range(5)
+# to learn from (PREV_ROW EMPTY: none), the last tick with an entry of the trial (a
+# second entry in one tick is a duplicate), and the classes κ abstracts in the trial's
+# algorithm (ABSTRACT_MINERS | ABSTRACT_GOLD)
+EPISODE, STEP, PREV_ROW, PREV_ACTION, SEEN, ABSTRACTED = range(6)
+ABSTRACT_MINERS, ABSTRACT_GOLD = 1, 2
 # what observe_entries returns for a bad entry, as (index + 1) * len(FAULTS) + fault
 FAULTS = (
     "",
@@ -50,25 +52,29 @@ class LearningAgent:
     instead of its own a_{k-1}."""
 
     def __init__(self, config: RunConfig, agent_id: str) -> None:
-        role = config.roles[config.agent_ids.index(agent_id)]
+        place = config.agent_ids.index(agent_id)
+        role = config.roles[place]
         spec = config.spec
         codec = self.codec(config)
         self.agent_id, self.seed, self.first = agent_id, config.seed, config.first_trial
-        slots = config.trials
+        self.period = config.trials  # slot s is trial first + s % period of its algorithm
+        slots = config.slots
         joint = config.algorithm == "maql"
         table_actions = spec.n_actions**spec.miners if joint else role.n_actions
         # MAQL's rows are sparse: a state sees a handful of its 125 joint actions
         self.table = QTable(spec.miners + spec.gold, table_actions, slots, sparse=joint)
         self.mt, self.pos = mt19937.streams(slots)
-        self.track = np.zeros((slots, 5), np.int64)
+        self.track = np.zeros((slots, 6), np.int64)
+        for a, algorithm in enumerate(config.algorithms):
+            abstracted = roles(algorithm, spec)[place].abstracted
+            flags = ABSTRACT_MINERS * ("miner" in abstracted) + ABSTRACT_GOLD * ("gold" in abstracted)
+            self.track[a * config.trials : (a + 1) * config.trials, ABSTRACTED] = flags
         self.released = np.zeros(slots, np.bool_)
         self.ints = np.array(
             [
-                DOOQ_RULE if config.algorithm in ("dooq", "dql") else Q_RULE,
+                DOOQ_RULE if config.algorithms[0] in ("dooq", "dql") else Q_RULE,  # so are all of them
                 role.view,
                 spec.miners,
-                "miner" in role.abstracted,
-                "gold" in role.abstracted,
                 role.n_actions,  # the range of the action it sends
                 spec.n_actions ** (spec.miners - 1 - role.view) if joint else 1,  # its place in u
                 spec.n_actions if joint else 0,  # the radix of a joint action's index
@@ -91,10 +97,9 @@ class LearningAgent:
     def start(self, slot: int) -> None:
         """A fresh trial in ``slot``: empty table, generator (seed, trial, agent)."""
         self.table.drop(slot)
-        mt19937.load(
-            self.mt, self.pos, slot, generator(self.seed, self.first + slot, self.agent_id).getstate()
-        )
-        self.track[slot] = (-1, -1, EMPTY, 0, 0)
+        trial = self.first + slot % self.period
+        mt19937.load(self.mt, self.pos, slot, generator(self.seed, trial, self.agent_id).getstate())
+        self.track[slot, :ABSTRACTED] = (-1, -1, EMPTY, 0, 0)
         self.released[slot] = False
 
     def release(self, slot: int) -> None:
@@ -138,11 +143,11 @@ class LearningAgent:
         )  # fmt: skip
         return FAULTS[fault % N_FAULTS], actions, sizes
 
-    def key(self, objects: Mapping[str, Sequence[int]]) -> tuple[int, ...]:
-        """κ(s, z) of one state in codes, as the codes its row is stored under."""
+    def key(self, objects: Mapping[str, Sequence[int]], slot: int = 0) -> tuple[int, ...]:
+        """κ(s, z) of one state in codes, as the codes its row is stored under in ``slot``."""
         key = np.empty(self.table.keys.shape[1], np.int32)
         miners, gold = (np.fromiter(objects[name], np.int64).reshape(1, -1) for name in KEY_CLASSES)
-        kappa(miners, gold, 0, self.ints, key)
+        kappa(miners, gold, 0, self.ints[1], self.ints[2], self.track[slot, ABSTRACTED], key)
         return tuple(key.tolist())
 
     def value(self, slot: int, key: tuple[int, ...], action: int) -> float:
@@ -172,10 +177,11 @@ class LearningAgent:
 
 
 @kernel(inline=True)
-def kappa(miners: np.ndarray, gold: np.ndarray, i: int, ints: np.ndarray, key: np.ndarray) -> None:
-    """κ(s, z) of entry ``i`` into ``key``: the agent's own miner, the others, then the
-    gold; a class abstracted away is a multiset (sorted codes)."""
-    view, m = ints[1], ints[2]
+def kappa(
+    miners: np.ndarray, gold: np.ndarray, i: int, view: int, m: int, abstracted: int, key: np.ndarray
+) -> None:
+    """κ(s, z) of entry ``i`` into ``key``: miner ``view`` (the agent's own), the other
+    ``m - 1``, then the gold; a class ``abstracted`` away is a multiset (sorted codes)."""
     key[0] = miners[i, view]
     j = 1
     for o in range(m):
@@ -184,9 +190,9 @@ def kappa(miners: np.ndarray, gold: np.ndarray, i: int, ints: np.ndarray, key: n
             j += 1
     for o in range(gold.shape[1]):
         key[m + o] = gold[i, o]
-    if ints[3]:
+    if abstracted & ABSTRACT_MINERS:
         _sort(key, 1, m)
-    if ints[4]:
+    if abstracted & ABSTRACT_GOLD:
         _sort(key, m, len(key))
 
 
@@ -230,17 +236,19 @@ def observe_entries(
         if not in_sequence:
             return (i + 1) * n_faults + 4
         for o in range(miners.shape[1]):
-            if miners[i, o] >= ints[8]:
+            if miners[i, o] >= ints[6]:
                 return (i + 1) * n_faults + 5
         for o in range(gold.shape[1]):
-            if gold[i, o] >= ints[9]:
+            if gold[i, o] >= ints[7]:
                 return (i + 1) * n_faults + 6
-    rule, n_moves, place, radix, sparse, n_table = ints[0], ints[5], ints[6], ints[7], ints[10], ints[11]
+    rule, view, m, n_moves, place, radix, sparse, n_table = (
+        ints[0], ints[1], ints[2], ints[3], ints[4], ints[5], ints[8], ints[9]
+    )  # fmt: skip
     gamma, alpha, epsilon = floats[0], floats[1], floats[2]
     key = np.empty(keys.shape[1], np.int32)
     for i in range(len(trials)):
         s = np.int64(trials[i]) - first
-        kappa(miners, gold, i, ints, key)
+        kappa(miners, gold, i, view, m, track[s, ABSTRACTED], key)
         learning = evaluation[i] == 0
         if step[i] == 0:
             track[s, PREV_ROW] = EMPTY

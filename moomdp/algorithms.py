@@ -16,6 +16,10 @@ from dataclasses import dataclass
 from moomdp.goldmine import GoldmineSpec
 
 ALGORITHMS = ("dooq", "dql", "maql", "saql")
+SHARE_NODES = ("dooq", "dql")
+"""Learners whose nodes differ only in κ (one node per miner, DOO-Q's update and policy,
+no joint action), so one run can hold trials of each: its ticks, the fixed cost of a
+distributed run, then serve both."""
 ALPHA = 0.2
 MAX_JOINT_ACTIONS = 3125
 """MAQL's row holds a value per joint action (q ** miners): 5 actions, up to 5 miners."""

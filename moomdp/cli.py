@@ -9,14 +9,18 @@ import signal
 import sys
 from pathlib import Path
 
-from moomdp.algorithms import ALGORITHMS
+from moomdp.algorithms import ALGORITHMS, SHARE_NODES
 from moomdp.config import ConfigError, RunConfig
 from moomdp.goldmine import PRESETS
 
 EXPERIMENT_FLAGS = {
     # flag: (RunConfig field, type, help)
     "--run-id": ("run_id", str, "names the run's keys moomdp/<run-id>/**"),
-    "--algorithm": ("algorithm", str, f"learner: {', '.join(ALGORITHMS)}"),
+    "--algorithm": (
+        "algorithm",
+        str,
+        f"learner: {', '.join(ALGORITHMS)}; or {','.join(SHARE_NODES)}, both on the same trials in one run",
+    ),
     "--trials": ("trials", int, "independent trials"),
     "--episodes": ("episodes", int, "learning episodes per trial"),
     "--eval-every": ("eval_every", int, "a greedy evaluation episode after every N learning episodes"),
@@ -36,7 +40,7 @@ EXPERIMENT_FLAGS = {
     ),
     "--time-limit": ("time_limit", float, "seconds per trial before it stops early (0: none)"),
 }
-CHOICES = {"--algorithm": ALGORITHMS, "--preset": PRESETS}
+CHOICES = {"--preset": PRESETS}  # --algorithm takes lists: RunConfig checks it
 DEFAULT_OUT = "moomdp-out"
 ROUTER_CLOSE_GRACE = 3.0
 """Seconds a stopping router waits for its Zenoh session to close before it exits."""
@@ -213,17 +217,16 @@ def _open_bus(args: argparse.Namespace, mode: str = "client", lockstep: bool = T
 def _report(rows, config: RunConfig, out: Path) -> None:
     from moomdp.results import curves
 
-    if rows:
-        last = {
-            m: curves(rows, m)[config.algorithm][-1] for m in ("discounted_return", "steps", "qtable_entries")
-        }
+    metrics = {m: curves(rows, m) for m in ("discounted_return", "steps", "qtable_entries")}
+    for algorithm in config.algorithms if rows else ():
+        last = {m: points[algorithm][-1] for m, points in metrics.items()}
         print(
-            f"{config.algorithm} after {last['steps'][0]} episodes, {last['steps'][3]} trials "
+            f"{algorithm} after {last['steps'][0]} episodes, {last['steps'][3]} trials "
             f"(mean ± 95% CI): discounted return {last['discounted_return'][1]:.1f} ± "
             f"{last['discounted_return'][2]:.1f}, steps {last['steps'][1]:.1f} ± {last['steps'][2]:.1f}, "
             f"Q-table entries {last['qtable_entries'][1]:.0f}"
         )
-    else:
+    if not rows:
         print(
             f"no evaluation episode ran: the first comes after --eval-every {config.eval_every} "
             f"learning episodes, and the run had {config.episodes}"
@@ -238,7 +241,7 @@ def _progress(config: RunConfig):
 
     from moomdp.schedule import trial_schedule
 
-    total = config.trials * len(trial_schedule(config))
+    total = config.slots * len(trial_schedule(config))
     return tqdm(total=total, unit="ep", desc=f"{config.algorithm} {config.trials} trials", smoothing=0.05)
 
 

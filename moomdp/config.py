@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
-from moomdp.algorithms import ALGORITHMS, MAX_JOINT_ACTIONS, Role, roles
+from moomdp.algorithms import ALGORITHMS, MAX_JOINT_ACTIONS, SHARE_NODES, Role, roles
 from moomdp.goldmine import PRESETS, GoldmineSpec
 from moomdp.protocol import NO_ACTION
 
@@ -26,9 +26,12 @@ class RunConfig:
     run_id: str = "goldmine"
     """Names the run's key space ``moomdp/<run_id>/**``; must match on every component."""
     algorithm: str = "dooq"
-    """Learner: ``dooq``, or a baseline: ``dql``, ``maql``, ``saql``."""
+    """Learner: ``dooq``, or a baseline: ``dql``, ``maql``, ``saql``; or learners that
+    share their nodes (:data:`~moomdp.algorithms.SHARE_NODES`), comma-separated, each on
+    the same trials."""
     trials: int = 5
-    """Independent trials; trial i has its own base state and generators."""
+    """Independent trials (of each algorithm); trial i has its own base state and
+    generators, the same for every algorithm."""
     first_trial: int = 0
     """Number of the first trial (a run does trials first_trial, first_trial + 1, ...)."""
     episodes: int = 300
@@ -64,7 +67,15 @@ class RunConfig:
     def __post_init__(self) -> None:
         checks = [
             (RUN_ID.match(self.run_id) is not None, "run id must be 1-64 of A-Z a-z 0-9 _ -"),
-            (self.algorithm in ALGORITHMS, f"algorithm must be one of {', '.join(ALGORITHMS)}"),
+            (
+                all(a in ALGORITHMS for a in self.algorithms),
+                f"algorithm must be one of {', '.join(ALGORITHMS)}",
+            ),
+            (
+                len(set(self.algorithms)) == len(self.algorithms)
+                and (len(self.algorithms) == 1 or all(a in SHARE_NODES for a in self.algorithms)),
+                f"only {' and '.join(SHARE_NODES)} share a run (their nodes differ only in what they see)",
+            ),
             (self.preset in PRESETS, f"preset must be one of {', '.join(PRESETS)}"),
             (self.trials >= 1, "trials must be at least 1"),
             (self.first_trial >= 0, "first-trial must be non-negative"),
@@ -105,18 +116,41 @@ class RunConfig:
         )
 
     @cached_property
+    def algorithms(self) -> tuple[str, ...]:
+        return tuple(self.algorithm.split(","))
+
+    @property
+    def slots(self) -> int:
+        """Trials of every algorithm: the run's trials on the wire."""
+        return self.trials * len(self.algorithms)
+
+    @cached_property
     def trial_numbers(self) -> range:
-        return range(self.first_trial, self.first_trial + self.trials)
+        """The run's trials on the wire: first_trial + a * trials + i is trial first_trial + i
+        of the a-th algorithm (just first_trial + i with one algorithm)."""
+        return range(self.first_trial, self.first_trial + self.slots)
+
+    def trial_of(self, number: int) -> tuple[str, int]:
+        """(algorithm, trial) that a trial on the wire stands for."""
+        a, i = divmod(number - self.first_trial, self.trials)
+        return self.algorithms[a], self.first_trial + i
+
+    def trial_label(self, number: int) -> str:
+        """A trial on the wire as summary.json names it: ``7``, or ``dql/7`` with several
+        algorithms."""
+        algorithm, trial = self.trial_of(number)
+        return f"{algorithm}/{trial}" if len(self.algorithms) > 1 else str(trial)
 
     @property
     def batch(self) -> int:
         """Trials in flight at once."""
-        return min(self.trials, self.parallel_trials or self.trials)
+        return min(self.slots, self.parallel_trials or self.slots)
 
     @cached_property
     def roles(self) -> tuple[Role, ...]:
-        """The agent nodes this run needs, in agent order."""
-        return roles(self.algorithm, self.spec)
+        """The agent nodes this run needs, in agent order (the first algorithm's: those
+        that share a run have the same nodes)."""
+        return roles(self.algorithms[0], self.spec)
 
     @cached_property
     def agent_ids(self) -> tuple[str, ...]:

@@ -18,14 +18,17 @@ from moomdp.seeding import generator
 
 
 class Environments:
-    """The trials ``first, first + 1, ...`` of a run, one slot each.
+    """The trials ``first, first + 1, ...`` of a run, one slot each; slot s is trial
+    ``first + s % period`` of its algorithm (``period``: the trials of each).
 
     A trial's generator ``(seed, trial, "env")`` draws the base state first, then one
     permutation per episode, so the states depend only on the episode sequence.
     """
 
-    def __init__(self, domain: Goldmine, codec: StateCodec, seed: int, first: int, slots: int) -> None:
-        self.domain, self.codec, self.seed, self.first = domain, codec, seed, first
+    def __init__(
+        self, domain: Goldmine, codec: StateCodec, seed: int, first: int, slots: int, period: int
+    ) -> None:
+        self.domain, self.codec, self.seed, self.first, self.period = domain, codec, seed, first, period
         self.dynamics = CodedGoldmine(domain, codec)
         self.gamma = domain.spec.gamma
         self.rngs: list[random.Random | None] = [None] * slots
@@ -48,7 +51,7 @@ class Environments:
 
     def new_trial(self, slot: int) -> None:
         """Draw trial ``slot``'s base state from its fresh generator."""
-        rng = self.rngs[slot] = generator(self.seed, self.first + slot, "env")
+        rng = self.rngs[slot] = generator(self.seed, self.first + slot % self.period, "env")
         self.base[slot] = self.codec.code(self.domain.base_state(rng))
         self.episode[slot], self.done[slot] = -1, TERMINAL
 

@@ -1,7 +1,9 @@
 """``moomdp experiment``: the paper's comparison, every algorithm on the same states.
 
 The trials of each algorithm run in chunks, each chunk a ``moomdp run`` of its own
-(loopback or distributed) in ``DIR/<algorithm>/trials-<a>-<b>/``, up to ``workers`` at
+(loopback or distributed) in ``DIR/<algorithm>/trials-<a>-<b>/``; DOO-Q's and DQL's,
+whose nodes differ only in κ, share their chunks (:func:`run_groups`, in
+``DIR/dooq+dql/``), so one tick serves both. Up to ``workers`` chunks run at
 once so the trials spread over the cores (distributed, by default one at a time with a
 single-agent run beside it: :data:`PAIRED`), the longest first (:data:`LONGEST_FIRST`)
 so that the last ones to finish are short. A chunk whose results.csv is there with the
@@ -20,6 +22,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from moomdp.algorithms import SHARE_NODES
 from moomdp.component import RunError
 from moomdp.config import ConfigError, RunConfig
 from moomdp.plotting import plot_metric, reference_curves
@@ -83,6 +86,15 @@ episode 1700.
 """
 
 
+def run_groups(algorithms: Sequence[str]) -> list[tuple[str, ...]]:
+    """``algorithms`` in the runs they share: those of :data:`SHARE_NODES` together, at
+    the place of the first of them."""
+    shared = tuple(a for a in algorithms if a in SHARE_NODES)
+    if len(shared) < 2:
+        return [(a,) for a in algorithms]
+    return [shared if a == shared[0] else (a,) for a in algorithms if a not in shared[1:]]
+
+
 def chunk_sizes(spec: str | None, algorithms: Sequence[str], trials: int, loopback: bool) -> dict[str, int]:
     """Trials per run of each algorithm, from ``--chunk``: comma-separated ``N`` (every
     algorithm) and ``ALGORITHM=N`` (that one); the mode's defaults fill in the rest.
@@ -113,7 +125,10 @@ def chunks(config: RunConfig, size: int) -> list[RunConfig]:
 
 def longest_first(todo: Sequence[tuple[RunConfig, Path]]) -> list[tuple[RunConfig, Path]]:
     """``todo`` in the order to start it: by :data:`LONGEST_FIRST`, then trials."""
-    return sorted(todo, key=lambda item: (LONGEST_FIRST.index(item[0].algorithm), item[0].first_trial))
+    return sorted(
+        todo,
+        key=lambda item: (min(map(LONGEST_FIRST.index, item[0].algorithms)), item[0].first_trial),
+    )
 
 
 def startable(
@@ -129,6 +144,10 @@ def startable(
         beside_one = len(running[0].roles) == 1
         return next((i for i, (part, _) in enumerate(todo) if beside_one or len(part.roles) == 1), None)
     return None
+
+
+def _name(part: RunConfig) -> str:
+    return f"{part.algorithm} trials {part.first_trial}-{part.first_trial + part.trials - 1}"
 
 
 def _done(out: Path, config: RunConfig) -> bool:
@@ -155,14 +174,13 @@ def run_experiment(
     from moomdp.launch import cli_process
 
     todo = []
-    for algorithm in algorithms:
-        config = dataclasses.replace(base, algorithm=algorithm, run_id=f"exp-{algorithm}")
-        for part in chunks(config, chunk[algorithm]):
-            where = out / algorithm / f"trials-{part.first_trial}-{part.first_trial + part.trials - 1}"
+    groups = run_groups(algorithms)
+    for group in groups:
+        config = dataclasses.replace(base, algorithm=",".join(group), run_id=f"exp-{'-'.join(group)}")
+        for part in chunks(config, min(chunk[a] for a in group)):
+            where = out / "+".join(group) / f"trials-{part.first_trial}-{part.first_trial + part.trials - 1}"
             if _done(where, part):
-                print(
-                    f"{algorithm} trials {part.first_trial}-{part.first_trial + part.trials - 1}: done before"
-                )
+                print(f"{_name(part)}: done before")
             else:
                 todo.append((part, where))
     todo = longest_first(todo)
@@ -199,21 +217,19 @@ def run_experiment(
                 (where / "usage.json").write_text(json.dumps(usage_file) + "\n")
                 if proc.returncode != 0:
                     raise RunError(
-                        f"{part.algorithm} trials from {part.first_trial} failed; see {where}/log.txt"
+                        f"{_name(part)} failed; see {where}/log.txt"
                     )
                 finished += 1
-                last = part.first_trial + part.trials - 1
                 total = finished + len(todo) + len(running)
                 took = time.monotonic() - started
-                name = f"{part.algorithm} trials {part.first_trial}-{last}"
-                print(f"{name} done in {took:.0f} s ({finished} of {total})", flush=True)
+                print(f"{_name(part)} done in {took:.0f} s ({finished} of {total})", flush=True)
     finally:
         for proc, *_ in running:
             proc.terminate()
     rows = [
         row
-        for algorithm in algorithms
-        for part in sorted((out / algorithm).glob("trials-*"))
+        for group in groups
+        for part in sorted((out / "+".join(group)).glob("trials-*"))
         for row in read_results(part / "results.csv")
     ]
     write_results(out / "results.csv", rows)
@@ -241,16 +257,21 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
     (out / "table2.md").write_text("\n".join(lines) + "\n")
 
     ref = reference_curves()
-    usage = {}
-    for alg in algorithms:
-        seconds, trials, peak = 0.0, 0, 0.0
-        for part in (out / alg).glob("trials-*/"):
-            config = json.loads((part / "config.json").read_text())
-            if (part / "usage.json").exists():
-                used = json.loads((part / "usage.json").read_text())
-                seconds, trials = seconds + used["wall_seconds"], trials + config["trials"]
-                peak = max(peak, used["peak_rss_mib"])
-        usage[alg] = (f"{seconds / trials:.1f}", f"{peak:.0f}") if trials else ("-", "-")
+    spent = {alg: [0.0, 0, 0.0] for alg in algorithms}  # seconds, trials, peak RSS
+    for part in out.glob("*/trials-*/"):
+        if not (part / "usage.json").exists():
+            continue
+        config = RunConfig.from_dict(json.loads((part / "config.json").read_text()))
+        used = json.loads((part / "usage.json").read_text())
+        for alg in set(config.algorithms) & set(spent):
+            total = spent[alg]
+            total[0] += used["wall_seconds"] / len(config.algorithms)  # a shared chunk's time, split
+            total[1] += config.trials
+            total[2] = max(total[2], used["peak_rss_mib"])
+    usage = {
+        alg: (f"{seconds / trials:.1f}", f"{peak:.0f}") if trials else ("-", "-")
+        for alg, (seconds, trials, peak) in spent.items()
+    }
     lines = [
         "# Results beside the original (mean ± 95% CI over trials)",
         "",
@@ -285,7 +306,8 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
         "## cost",
         "",
         "Wall time of the chunks divided by their trials (chunks of several trials run their trials",
-        "together, and several chunks run at once), and the largest peak RSS of a chunk's process.",
+        "together, several chunks run at once, and a chunk of two algorithms splits its time between",
+        "them), and the largest peak RSS of a chunk's process.",
         "",
         "| algorithm | seconds per trial | peak RSS (MiB) |",
         "|---|---|---|",

@@ -340,7 +340,7 @@ class Orchestrator(Component):
             self.trial_steps[trial] += steps
             self.episodes_done += 1
             if e.evaluation:
-                row = Row(self.config.algorithm, trial, e.learned, steps, ret, disc, entries)
+                row = Row(*self.config.trial_of(trial), e.learned, steps, ret, disc, entries)
                 self.rows.append(row)
             if self.progress is not None:
                 self.progress.update(1)
@@ -430,13 +430,14 @@ class Orchestrator(Component):
     def summary(self) -> dict[str, Any]:
         """What the run did and how fast: not part of the deterministic results."""
         seconds = self.run_time[1] - self.run_time[0]
+        label = self.config.trial_label
         return {
             "env_steps": self.env_steps,
             "episodes": self.episodes_done,
             "run_seconds": round(seconds, 3),
             "env_steps_per_second": round(self.env_steps / seconds, 1) if seconds else None,
-            "trial_seconds": {str(t): round(s, 3) for t, s in sorted(self.wall_time.items())},
-            "trial_steps": {str(t): n for t, n in sorted(self.trial_steps.items())},
+            "trial_seconds": {label(t): round(s, 3) for t, s in sorted(self.wall_time.items())},
+            "trial_steps": {label(t): n for t, n in sorted(self.trial_steps.items())},
             "rejected_messages": {"orchestrator": self.rejections.summary()}
             | {ident: r["rejected"] for ident, r in sorted(self.reports.items())},
             "dropped_messages": {ident: r["dropped"] for ident, r in sorted(self.reports.items())},

@@ -41,9 +41,10 @@ def libraries(pid: int) -> set[str]:
         return set()
 
 
-@pytest.mark.parametrize("algorithm", ["dooq", "saql", "maql"])
+@pytest.mark.parametrize("algorithm", ["dooq,dql", "saql", "maql"])
 def test_agent_processes_load_no_llvm_and_match_loopback(tmp_path, tmp_path_factory, algorithm):
-    """DOO-Q's rule, Q-learning's on dense rows and on MAQL's sparse ones."""
+    """DOO-Q's rule (with DOO-Q's κ and DQL's in one run), Q-learning's on dense rows
+    and on MAQL's sparse ones."""
     flags = [*SMALL, "--algorithm", algorithm]
     config = config_from_args(parser().parse_args(["run", *flags]))
     seen: dict[str, set[str]] = {}

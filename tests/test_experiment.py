@@ -6,13 +6,13 @@ from pathlib import Path
 from conftest import moomdp
 
 from moomdp.config import RunConfig
-from moomdp.experiment import PAIRED, chunk_sizes, chunks, longest_first, startable
+from moomdp.experiment import PAIRED, chunk_sizes, chunks, longest_first, run_groups, startable
 from moomdp.launch import run_loopback
 from moomdp.results import read_results
 
 ARGS = [
     "--algorithms",
-    "dooq,saql",
+    "dooq,saql,dql",
     "--trials",
     "3",
     "--chunk",
@@ -62,6 +62,14 @@ def test_a_distributed_experiment_runs_a_single_agent_run_beside_one_other():
     assert startable(todo, [dql], 2) == 0 and startable(todo, [dql, saql], 2) is None
 
 
+def test_dooq_and_dql_share_their_runs_at_the_place_of_the_first():
+    assert run_groups(["saql", "dql", "maql", "dooq"]) == [("saql",), ("dql", "dooq"), ("maql",)]
+    assert run_groups(["dooq", "maql"]) == [("dooq",), ("maql",)]
+    shared = RunConfig(algorithm="dooq,dql")
+    todo = [(RunConfig(algorithm="maql"), Path("m")), (shared, Path("s"))]
+    assert [str(where) for _, where in longest_first(todo)] == ["s", "m"]  # as long as DQL's
+
+
 def test_a_chunk_gives_the_rows_of_those_trials_in_a_whole_run():
     whole = run_loopback(RunConfig(trials=3, episodes=40, eval_every=20)).rows
     part = run_loopback(RunConfig(trials=2, first_trial=1, episodes=40, eval_every=20)).rows
@@ -72,7 +80,8 @@ def test_experiment_runs_resumes_and_reports(tmp_path):
     done = moomdp("experiment", *ARGS, "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr
     rows = read_results(tmp_path / "results.csv")
-    for alg in ("dooq", "saql"):
+    assert sorted(p.name for p in tmp_path.glob("*/")) == ["dooq+dql", "saql"]  # one run for two
+    for alg in ("dooq", "saql", "dql"):
         alone = run_loopback(RunConfig(algorithm=alg, trials=3, episodes=20, eval_every=10)).rows
         assert [r for r in rows if r.algorithm == alg] == alone
     for name in ("figure2_discounted_return.png", "figure3_steps.png", "table2.md", "summary.md"):
@@ -81,7 +90,7 @@ def test_experiment_runs_resumes_and_reports(tmp_path):
     summary = (tmp_path / "summary.md").read_text()
     assert "| dooq | 20 |" in summary
     assert "## What was checked" in summary  # the original's map: its gaps are explained
-    assert json.loads((tmp_path / "dooq" / "trials-0-1" / "usage.json").read_text())["peak_rss_mib"] > 10
+    assert json.loads((tmp_path / "dooq+dql" / "trials-0-1" / "usage.json").read_text())["peak_rss_mib"] > 10
     (tmp_path / "saql" / "trials-2-2" / "results.csv").unlink()  # as if interrupted there
     again = moomdp("experiment", *ARGS, "--out", str(tmp_path))
     assert again.returncode == 0, again.stderr

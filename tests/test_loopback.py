@@ -216,6 +216,19 @@ def test_missing_component_times_out_naming_it():
         serve(bus, comps)
 
 
+@pytest.mark.parametrize("parallel", [0, 3])
+def test_dooq_and_dql_in_one_run_give_the_rows_of_each_run_alone(parallel):
+    """Their trials share ticks and nodes, yet each sees its own κ and generators; with
+    3 trials in flight of 4, messages mix the two and the second DQL trial waits."""
+    common = dict(run_id="t", trials=2, episodes=60, eval_every=20, seed=5, parallel_trials=parallel)
+    both = run_loopback(RunConfig(algorithm="dooq,dql", **common))
+    alone = [run_loopback(RunConfig(algorithm=a, **common)) for a in ("dooq", "dql")]
+    assert sorted(both.rows) == sorted(alone[0].rows + alone[1].rows)
+    assert {r.algorithm for r in both.rows} == {"dooq", "dql"}
+    each = [(a, o.summary()["trial_steps"]) for a, o in zip(("dooq", "dql"), alone)]
+    assert both.summary()["trial_steps"] == {f"{a}/{t}": n for a, steps in each for t, n in steps.items()}
+
+
 def test_learning_cap_truncates_learning_episodes():
     config = RunConfig(run_id="t", trials=2, episodes=20, eval_every=10, learn_cap=3, seed=1)
     orch = run_loopback(config)
