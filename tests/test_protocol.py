@@ -91,3 +91,16 @@ def test_maql_beyond_its_joint_action_limit_is_refused():
     assert RunConfig(algorithm="maql", miners=5).algorithm == "maql"  # 5**5 = 3125 joint actions
     with pytest.raises(ConfigError, match="maql on 6 miners has 15,625 joint actions per state"):
         RunConfig(algorithm="maql", miners=6)
+
+
+def test_only_learners_that_share_their_nodes_share_a_run():
+    both = RunConfig(algorithm="dooq,dql", trials=3, first_trial=10)
+    assert both.trial_numbers == range(10, 16) and both.batch == 6
+    pairs = [("dooq", 10), ("dooq", 12), ("dql", 10), ("dql", 12)]
+    assert [both.trial_of(n) for n in (10, 12, 13, 15)] == pairs
+    assert both.trial_label(13) == "dql/10" and RunConfig(first_trial=10).trial_label(13) == "13"
+    for algorithm in ("dooq,maql", "dql,saql", "dooq,dooq"):
+        with pytest.raises(ConfigError, match="only dooq and dql share a run"):
+            RunConfig(algorithm=algorithm)
+    with pytest.raises(ConfigError, match="algorithm must be one of"):
+        RunConfig(algorithm="dooq,nope")
