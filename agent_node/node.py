@@ -53,6 +53,7 @@ class AgentNode(Participant):
         self.ident = agent_id
         super().__init__(bus, run_id, timeout, state_dir)
         self.last_tick = 0
+        self.last_reply = b""  # the answer to last_tick, sent again if its state comes again
         self.action_key = self.keys.action(agent_id)
         bus.subscribe(self.keys.state, self._on_state, stream=True)
 
@@ -85,7 +86,7 @@ class AgentNode(Participant):
             self.agent.release(trial - self.first)
 
     def rewind(self, tick_base: int) -> None:
-        self.last_tick = tick_base
+        self.last_tick, self.last_reply = tick_base, b""
 
     def _on_state(self, key: str, payload: bytes) -> None:
         if self.config is None:
@@ -94,6 +95,9 @@ class AgentNode(Participant):
         try:
             msg = decode(payload, "state", self.keys.run_id)
             tick = field(msg, "tick", int)
+            if tick == self.last_tick and self.last_reply:
+                self.bus.publish(self.action_key, self.last_reply)  # the env server sent it again
+                return
             if tick <= self.last_tick:
                 raise ProtocolError("stale tick")
             e = columns(msg, STATE_COLUMNS)
@@ -111,9 +115,8 @@ class AgentNode(Participant):
             return
         self.last_tick = tick
         reply = column_bytes(ACTION_COLUMNS, actions=actions, entries=sizes)
-        self.bus.publish(
-            self.action_key, encode("action", self.keys.run_id, agent=self.ident, tick=tick, **reply)
-        )
+        self.last_reply = encode("action", self.keys.run_id, agent=self.ident, tick=tick, **reply)
+        self.bus.publish(self.action_key, self.last_reply)
 
     def _joint(self, msg: dict, n: int) -> np.ndarray:
         """The (n, miners) joint actions u_{k-1} that led to the state's ``n`` entries.

@@ -35,6 +35,10 @@ from moomdp.protocol import (
 )
 
 HEARTBEAT = 1.0
+RESEND = 1.0
+"""Seconds a tick waits for its last action before its state goes out again, to every
+agent (those that answered answer the same again): a message lost on the way, seen
+once under two runs at once on two cores, then costs a second instead of the run."""
 """Seconds between the empty result messages that show the server is stepping."""
 
 
@@ -67,6 +71,8 @@ class EnvServer(Participant):
         self.replies: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # agent -> (actions, entries)
         self.deadline = 0.0
         self.heartbeat = 0.0
+        self.state_msg, self.sent_at = b"", 0.0  # this tick's state and when it went out, for RESEND
+        self.resent_tick = -1  # the last tick sent again: its agents' second answers are expected
         # Both are streams (see Bus.subscribe): the orchestrator sends episode commands
         # only once the configuration, a checkpoint or a rollback it waits on is acked,
         # so nothing they could overtake matters to them.
@@ -147,13 +153,13 @@ class EnvServer(Participant):
             return
         self.tick_no += 1
         self.replies = {}
-        self.deadline = time.monotonic() + self.timeout
+        self.sent_at = time.monotonic()
+        self.deadline = self.sent_at + self.timeout
         entries, objects = self.envs.entries(slots)
         if self.publish_joint:
             entries["joint"] = self.last_joint[slots].tobytes()
-        self.bus.publish(
-            self.keys.state, encode("state", self.keys.run_id, tick=self.tick_no, objects=objects, **entries)
-        )
+        self.state_msg = encode("state", self.keys.run_id, tick=self.tick_no, objects=objects, **entries)
+        self.bus.publish(self.keys.state, self.state_msg)
 
     def _on_action(self, key: str, payload: bytes) -> None:
         agent = key.rsplit("/", 1)[-1]
@@ -163,7 +169,10 @@ class EnvServer(Participant):
             msg = decode(payload, "action", self.keys.run_id)
             if field(msg, "agent", str) != agent:
                 raise ProtocolError("agent differs from its key")
-            if field(msg, "tick", int) != self.tick_no or not len(self.in_tick):
+            tick = field(msg, "tick", int)
+            if tick == self.resent_tick and (tick != self.tick_no or agent in self.replies):
+                return  # a second answer, to the state sent again
+            if tick != self.tick_no or not len(self.in_tick):
                 raise ProtocolError("stale tick")
             if agent in self.replies:
                 raise ProtocolError("duplicate")
@@ -216,6 +225,11 @@ class EnvServer(Participant):
         if len(self.in_tick) and now - self.heartbeat >= HEARTBEAT:
             self.heartbeat = now
             self.bus.publish(self.keys.result, encode("result", self.keys.run_id, trials=[]))
+        if len(self.in_tick) and now - self.sent_at >= RESEND:
+            missing = ", ".join(a for a in self.agents if a not in self.replies)
+            self.log.warning("no action from %s for tick %d yet; sending it again", missing, self.tick_no)
+            self.sent_at, self.resent_tick = now, self.tick_no
+            self.bus.publish(self.keys.state, self.state_msg)
         if len(self.in_tick) and now > self.deadline:
             missing = [a for a in self.agents if a not in self.replies]
             raise RunError(

@@ -329,3 +329,31 @@ def test_a_component_that_routes_stays_until_the_orchestrator_has_left(routes):
     bus._withdraw(Keys("t").alive("orchestrator", "orchestrator"))  # its session closes
     bus.dispatch(0.0)
     assert env.finished
+
+
+class LosingBus(LoopbackBus):
+    """Loses the ``nth`` message published on ``key``, for every subscriber."""
+
+    def __init__(self, key: str, nth: int) -> None:
+        super().__init__()
+        self.key, self.nth, self.seen = key, nth, 0
+
+    def publish(self, key: str, payload: bytes) -> None:
+        if key == self.key:
+            self.seen += 1
+            if self.seen == self.nth:
+                return
+        super().publish(key, payload)
+
+
+@pytest.mark.parametrize(
+    ("lost", "silent"), [("state", "miner-0, miner-1, miner-2"), ("action/miner-1", "miner-1")]
+)
+def test_a_lost_step_message_is_sent_again_and_changes_nothing(reference_rows, lost, silent, caplog):
+    bus = LosingBus(f"moomdp/t/{lost}", nth=50)
+    orch, env = Orchestrator(bus, CONFIG), EnvServer(bus, "t")
+    agents = [AgentNode(bus, "t", a) for a in CONFIG.agent_ids]
+    serve(bus, [orch, env, *agents])
+    assert orch.rows == reference_rows
+    assert f"no action from {silent} for tick 50 yet; sending it again" in caplog.text
+    assert env.rejections.total == 0 and not any(a.rejections.total for a in agents)
