@@ -45,7 +45,8 @@ batch, so a distributed run takes every trial of its algorithm (70 DOO-Q trials 
 391 s, against about 40 min in chunks of 10; DQL's 70 in one run peak at 3.1 GB per
 agent). Two runs of three agents at once gain nothing on two cores (two DQL runs ran
 at half speed each), but a SAQL run, three processes and one of them an agent, fits
-beside one: the pair did 24-36% more steps in total than either alone."""
+beside one: beside DQL's run it saved 7-9% of the pair's time, beside DOO-Q's and DQL's
+shared run 0-14% (README, Performance)."""
 
 CHECKED = """## What was checked
 
@@ -146,6 +147,10 @@ def startable(
     return None
 
 
+def _group_dir(out: Path, group: tuple[str, ...]) -> Path:
+    return out / "+".join(group)
+
+
 def _name(part: RunConfig) -> str:
     return f"{part.algorithm} trials {part.first_trial}-{part.first_trial + part.trials - 1}"
 
@@ -178,7 +183,7 @@ def run_experiment(
     for group in groups:
         config = dataclasses.replace(base, algorithm=",".join(group), run_id=f"exp-{'-'.join(group)}")
         for part in chunks(config, min(chunk[a] for a in group)):
-            where = out / "+".join(group) / f"trials-{part.first_trial}-{part.first_trial + part.trials - 1}"
+            where = _group_dir(out, group) / f"trials-{part.first_trial}-{part.first_trial + part.trials - 1}"
             if _done(where, part):
                 print(f"{_name(part)}: done before")
             else:
@@ -229,7 +234,7 @@ def run_experiment(
     rows = [
         row
         for group in groups
-        for part in sorted((out / "+".join(group)).glob("trials-*"))
+        for part in sorted(_group_dir(out, group).glob("trials-*"))
         for row in read_results(part / "results.csv")
     ]
     write_results(out / "results.csv", rows)
@@ -258,16 +263,17 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
 
     ref = reference_curves()
     spent = {alg: [0.0, 0, 0.0] for alg in algorithms}  # seconds, trials, peak RSS
-    for part in out.glob("*/trials-*/"):
-        if not (part / "usage.json").exists():
-            continue
-        config = RunConfig.from_dict(json.loads((part / "config.json").read_text()))
-        used = json.loads((part / "usage.json").read_text())
-        for alg in set(config.algorithms) & set(spent):
-            total = spent[alg]
-            total[0] += used["wall_seconds"] / len(config.algorithms)  # a shared chunk's time, split
-            total[1] += config.trials
-            total[2] = max(total[2], used["peak_rss_mib"])
+    for group in run_groups(algorithms):  # only the chunks whose rows were merged
+        for part in _group_dir(out, group).glob("trials-*/"):
+            if not (part / "usage.json").exists():
+                continue
+            trials = json.loads((part / "config.json").read_text())["trials"]
+            used = json.loads((part / "usage.json").read_text())
+            for alg in group:
+                total = spent[alg]
+                total[0] += used["wall_seconds"] / len(group)  # a shared chunk's time, split
+                total[1] += trials
+                total[2] = max(total[2], used["peak_rss_mib"])
     usage = {
         alg: (f"{seconds / trials:.1f}", f"{peak:.0f}") if trials else ("-", "-")
         for alg, (seconds, trials, peak) in spent.items()

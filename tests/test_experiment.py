@@ -92,7 +92,14 @@ def test_experiment_runs_resumes_and_reports(tmp_path):
     assert "## What was checked" in summary  # the original's map: its gaps are explained
     assert json.loads((tmp_path / "dooq+dql" / "trials-0-1" / "usage.json").read_text())["peak_rss_mib"] > 10
     (tmp_path / "saql" / "trials-2-2" / "results.csv").unlink()  # as if interrupted there
+    stale = tmp_path / "dooq" / "trials-0-2"  # DOO-Q's own chunk, from before it shared DQL's
+    stale.mkdir(parents=True)
+    (stale / "config.json").write_text(json.dumps(RunConfig(trials=3).to_dict()))
+    (stale / "usage.json").write_text(json.dumps({"wall_seconds": 1e6, "peak_rss_mib": 1e6}))
     again = moomdp("experiment", *ARGS, "--out", str(tmp_path))
     assert again.returncode == 0, again.stderr
+    lines = (tmp_path / "summary.md").read_text().splitlines()
+    cost = [line for line in lines if line.startswith("| dooq |")]
+    assert float(cost[-1].split("|")[2]) < 100  # the stale chunk is neither merged nor counted
     assert again.stdout.count("done before") == 3 and "saql trials 2-2 done in" in again.stdout
     assert read_results(tmp_path / "results.csv") == rows
