@@ -96,7 +96,9 @@ class AgentNode(Participant):
             msg = decode(payload, "state", self.keys.run_id)
             tick = field(msg, "tick", int)
             if tick == self.last_tick and self.last_reply:
-                self.bus.publish(self.action_key, self.last_reply)  # the env server sent it again
+                # the env server sent it again: our answer is what it lacks, or another's is
+                self.log.warning("the state of tick %d came again; answering it again", tick)
+                self.bus.publish(self.action_key, self.last_reply)
                 return
             if tick <= self.last_tick:
                 raise ProtocolError("stale tick")

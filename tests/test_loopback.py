@@ -347,13 +347,16 @@ class LosingBus(LoopbackBus):
 
 
 @pytest.mark.parametrize(
-    ("lost", "silent"), [("state", "miner-0, miner-1, miner-2"), ("action/miner-1", "miner-1")]
+    ("lost", "silent", "answered"),
+    [("state", "miner-0, miner-1, miner-2", 0), ("action/miner-1", "miner-1", 3)],
 )
-def test_a_lost_step_message_is_sent_again_and_changes_nothing(reference_rows, lost, silent, caplog):
+def test_a_lost_step_message_is_sent_again_and_changes_nothing(reference_rows, lost, silent, answered, caplog):
     bus = LosingBus(f"moomdp/t/{lost}", nth=50)
     orch, env = Orchestrator(bus, CONFIG), EnvServer(bus, "t")
     agents = [AgentNode(bus, "t", a) for a in CONFIG.agent_ids]
     serve(bus, [orch, env, *agents])
     assert orch.rows == reference_rows
     assert f"no action from {silent} for tick 50 yet; sending it again" in caplog.text
+    # the agents that had answered say so: which way the message was lost shows in their logs
+    assert caplog.text.count("the state of tick 50 came again; answering it again") == answered
     assert env.rejections.total == 0 and not any(a.rejections.total for a in agents)
