@@ -38,8 +38,8 @@ HEARTBEAT = 1.0
 """Seconds between the empty result messages that show the server is stepping."""
 RESEND = 1.0
 """Seconds a tick waits for its last action before its state goes out again, to every
-agent (those that answered answer the same again): a message lost on the way, seen
-once under two runs at once on two cores, then costs a second instead of the run."""
+agent (those that answered answer the same again): a message lost on the way then
+costs a second instead of the run."""
 
 
 class TrialHandle:

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import os
-import queue
+import threading
 import time
+from collections import deque
 from collections.abc import Sequence
 
 import zenoh
@@ -25,6 +26,40 @@ MAX_QUEUED = 100_000
 """Samples waiting for dispatch before new ones are dropped (a stream's sender is held
 back instead). Lockstep traffic keeps a handful in flight, so only a flood gets here;
 it then costs dropped samples (counted in ``dropped``), never unbounded memory."""
+
+
+class Inbox:
+    """The deliveries of ordinary subscriptions, handed from Zenoh's threads to the
+    dispatching one in arrival order.
+
+    Not a ``queue.SimpleQueue``: in CPython 3.11 its ``get(timeout)`` blocks until the
+    next ``put`` when the deadline passes between its first try at its lock and its
+    recount of the time left, which a preemption of a few hundred microseconds on a
+    busy machine does. Waiting for stream samples in naps of that length, an agent then
+    slept through the steps until the env server gave up on it (about one run in
+    a dozen with two runs on two cores). ``threading.Event.wait`` checks for that case.
+    """
+
+    def __init__(self) -> None:
+        self._items: deque = deque()
+        self._arrived = threading.Event()
+
+    def put(self, item: object) -> None:
+        self._items.append(item)
+        self._arrived.set()
+
+    def take(self) -> object | None:
+        """The oldest delivery, or None."""
+        return self._items.popleft() if self._items else None
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def wait(self, timeout: float) -> None:
+        """Return once a delivery is waiting, or after ``timeout`` s."""
+        self._arrived.clear()
+        if not self._items:  # one put between the check and the clear sets it again
+            self._arrived.wait(timeout)
 
 
 class BusError(RuntimeError):
@@ -71,10 +106,12 @@ class ZenohBus(Bus):
     ``spin`` seconds after a busy dispatch before it sleeps.
 
     Samples of an ordinary subscription come through a callback, which holds the
-    interpreter lock on Zenoh's callback thread to enqueue them, so all of them keep
-    one order. A stream's samples wait in a Zenoh channel that :meth:`dispatch` reads
-    directly: no thread hop and no lock handed over per sample (a fan-out to three
-    processes and back through a router went from about 460 to 395 µs).
+    interpreter lock on Zenoh's callback thread to put them in the :class:`Inbox`, so
+    all of them keep one order. A stream's samples wait in a Zenoh channel that
+    :meth:`dispatch` reads directly: no thread hop and no lock handed over per sample
+    (a fan-out to three processes and back through a router went from about 460 to
+    395 µs). Nothing wakes the dispatching thread for them, so it naps ``NAP`` at a
+    time while it waits.
     """
 
     def __init__(self, config: zenoh.Config, spin: float = SPIN) -> None:
@@ -91,7 +128,7 @@ class ZenohBus(Bus):
                 f"cannot open a Zenoh session: Zenoh panicked ({_first_line(exc)[:100]}); "
                 "check the ZENOH_* environment variables"
             ) from None
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._inbox = Inbox()
         self._streams: list[tuple[zenoh.Subscriber, Handler]] = []
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._declared: list = []
@@ -116,11 +153,11 @@ class ZenohBus(Bus):
             self._declared.append(sub)
             self._streams.append((sub, handler))
             return
-        q = self._queue
+        inbox = self._inbox
 
         def on_sample(sample: zenoh.Sample) -> None:
-            if q.qsize() < MAX_QUEUED:
-                q.put((handler, str(sample.key_expr), sample.payload.to_bytes()))
+            if len(inbox) < MAX_QUEUED:
+                inbox.put((handler, str(sample.key_expr), sample.payload.to_bytes()))
             else:
                 self.dropped += 1
 
@@ -136,7 +173,7 @@ class ZenohBus(Bus):
         return sorted(str(r.ok.key_expr) for r in replies if r.ok is not None)
 
     def watch_tokens(self, key_expr: str, handler: TokenHandler) -> None:
-        put = self._queue.put
+        put = self._inbox.put
 
         def on_change(sample: zenoh.Sample) -> None:
             put((handler, str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))
@@ -159,22 +196,15 @@ class ZenohBus(Bus):
                 os.sched_yield()
                 continue
             # with streams to look at, wake every NAP; without, sleep until a sample
-            nap = min(NAP, deadline - now) if self._streams else deadline - now
-            try:
-                handler, key, arg = self._queue.get(timeout=nap)
-            except queue.Empty:
-                continue
-            handler(key, arg)
-            self._busy = True
-            return 1 + self._run_waiting()
+            self._inbox.wait(min(NAP, deadline - now) if self._streams else deadline - now)
 
     def _run_waiting(self) -> int:
         """Run every delivery waiting now, streams' and others'; return how many."""
-        ran, waiting = 0, self._queue
+        ran, inbox = 0, self._inbox
         while True:
             before = ran
-            while not waiting.empty():  # not get_nowait: an exception per poll costs
-                handler, key, arg = waiting.get_nowait()
+            while (delivery := inbox.take()) is not None:
+                handler, key, arg = delivery
                 handler(key, arg)
                 ran += 1
             for sub, handler in self._streams:

@@ -70,7 +70,8 @@ def test_a_killed_env_server_that_routes_ends_the_run_with_its_name(tmp_path):
     common = ["--run-id", "run", "--connect", endpoint]
     orch = spawn("orchestrator", *common, "--trials", "1", "--episodes", "100000", "--out", str(tmp_path))
     agents = [spawn("agent", "--agent", f"miner-{i}", *common) for i in range(3)]
-    time.sleep(4)
+    wait_until_joined(endpoint, "run", 5)  # on a loaded machine, starting takes seconds
+    time.sleep(2)  # mid-run
     os.kill(env.pid, signal.SIGKILL)
     _, err = orch.communicate(timeout=30)
     assert orch.returncode == 1
@@ -83,6 +84,18 @@ def test_a_killed_env_server_that_routes_ends_the_run_with_its_name(tmp_path):
         assert proc.returncode == 1
         assert "orchestrator" in one_line_error(proc, err)
     env.wait(10)
+
+
+def wait_until_joined(endpoint: str, run_id: str, count: int, timeout: float = 60.0) -> None:
+    """Wait until ``count`` components of the run have declared their liveliness."""
+    bus = ZenohBus(zenoh_config("client", [endpoint]))
+    try:
+        deadline = time.monotonic() + timeout
+        while len(bus.live_tokens(Keys(run_id).alive_all, 1.0)) < count:
+            assert time.monotonic() < deadline, f"fewer than {count} components joined run {run_id}"
+            time.sleep(0.2)
+    finally:
+        bus.close()
 
 
 def garbage(endpoint, run_id, seconds):

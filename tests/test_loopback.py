@@ -350,7 +350,9 @@ class LosingBus(LoopbackBus):
     ("lost", "silent", "answered"),
     [("state", "miner-0, miner-1, miner-2", 0), ("action/miner-1", "miner-1", 3)],
 )
-def test_a_lost_step_message_is_sent_again_and_changes_nothing(reference_rows, lost, silent, answered, caplog):
+def test_a_lost_step_message_is_sent_again_and_changes_nothing(
+    reference_rows, lost, silent, answered, caplog
+):
     bus = LosingBus(f"moomdp/t/{lost}", nth=50)
     orch, env = Orchestrator(bus, CONFIG), EnvServer(bus, "t")
     agents = [AgentNode(bus, "t", a) for a in CONFIG.agent_ids]
