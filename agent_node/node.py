@@ -7,6 +7,8 @@ observe the joint action (MAQL), whose state messages carry it.
 
 from __future__ import annotations
 
+import logging
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -27,6 +29,11 @@ from moomdp.protocol import (
     encode,
     field,
 )
+
+SLOW = 1.0
+"""Seconds a tick that grew the Q-tables may take before the node warns that it did:
+the env server sends a tick's state again after 1 s without every answer, and this
+says why the answer was late (DQL's tables, gigabytes by the end, take seconds)."""
 
 
 class AgentTrial:
@@ -108,10 +115,18 @@ class AgentNode(Participant):
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
             return
+        rows, start = self.agent.table.capacity, time.monotonic()
         fault, actions, sizes = self.agent.observe(
             e["trial"], e["episode"], e["step"], e["evaluation"], e["reward"], e["done"],
             objects["miner"], objects["gold"], joint,
         )  # fmt: skip
+        if self.agent.table.capacity != rows:
+            took = time.monotonic() - start
+            self.log.log(
+                logging.WARNING if took >= SLOW else logging.INFO,
+                "its Q-tables grew to %d rows in tick %d, which took %.1f s",
+                self.agent.table.capacity, tick, took,
+            )  # fmt: skip
         if fault:
             self.rejections.add(key, fault)
             return

@@ -39,7 +39,10 @@ HEARTBEAT = 1.0
 RESEND = 1.0
 """Seconds a tick waits for its last action before its state goes out again, to every
 agent (those that answered answer the same again): a message lost on the way then
-costs a second instead of the run."""
+costs a second instead of the run. Each further wait for the same tick is twice the
+last (resends after 1, 3, 7, 15 s...): answers that are only late, such as DQL's three
+agents growing their gigabyte Q-tables at the same tick (11 s on two cores in the
+experiment), get a few resends, not one a second."""
 
 
 class TrialHandle:
@@ -72,6 +75,7 @@ class EnvServer(Participant):
         self.deadline = 0.0
         self.heartbeat = 0.0
         self.state_msg, self.sent_at = b"", 0.0  # this tick's state and when it went out, for RESEND
+        self.waited = 0.0  # seconds after sent_at at which the state goes out again
         self.resent_tick = -1  # the last tick sent again: its agents' second answers are expected
         # Both are streams (see Bus.subscribe): the orchestrator sends episode commands
         # only once the configuration, a checkpoint or a rollback it waits on is acked,
@@ -153,7 +157,7 @@ class EnvServer(Participant):
             return
         self.tick_no += 1
         self.replies = {}
-        self.sent_at = time.monotonic()
+        self.sent_at, self.waited = time.monotonic(), RESEND
         self.deadline = self.sent_at + self.timeout
         entries, objects = self.envs.entries(slots)
         if self.publish_joint:
@@ -188,6 +192,9 @@ class EnvServer(Participant):
         self.replies[agent] = (reply["actions"], reply["entries"])
         self.reply_actions[self.agents.index(agent), : len(self.in_tick)] = reply["actions"]
         if len(self.replies) == len(self.agents):
+            if self.resent_tick == self.tick_no:
+                late = time.monotonic() - self.sent_at
+                self.log.warning("every action of tick %d in, %.1f s after its state", self.tick_no, late)
             self._advance()
 
     def _advance(self) -> None:
@@ -225,10 +232,13 @@ class EnvServer(Participant):
         if len(self.in_tick) and now - self.heartbeat >= HEARTBEAT:
             self.heartbeat = now
             self.bus.publish(self.keys.result, encode("result", self.keys.run_id, trials=[]))
-        if len(self.in_tick) and now - self.sent_at >= RESEND:
+        if len(self.in_tick) and now - self.sent_at >= self.waited:
             missing = ", ".join(a for a in self.agents if a not in self.replies)
-            self.log.warning("no action from %s for tick %d yet; sending it again", missing, self.tick_no)
-            self.sent_at, self.resent_tick = now, self.tick_no
+            self.log.warning(
+                "no action from %s for tick %d in %g s; sending its state again",
+                missing, self.tick_no, self.waited,
+            )  # fmt: skip
+            self.waited, self.resent_tick = 2 * self.waited + RESEND, self.tick_no  # the gap doubles
             self.bus.publish(self.keys.state, self.state_msg)
         if len(self.in_tick) and now > self.deadline:
             missing = [a for a in self.agents if a not in self.replies]

@@ -62,11 +62,18 @@ class QTable:
         self.entries = np.zeros(slots, np.int64)
         """Per slot, the (state, action) values updated at least once."""
 
+    @property
+    def capacity(self) -> int:
+        """Rows the arrays hold before they grow again."""
+        return len(self.owner)
+
     def reserve(self, n: int, entries: int | None = None) -> None:
         """Room for ``n`` more rows and ``entries`` more values (default ``n``: a tick
         updates one value per row it touches): grows the arrays if the free rows do
-        not suffice, and rebuilds the index (dropping tombstones) to keep it at most
-        half full."""
+        not suffice, and rebuilds the index (dropping tombstones) when its size changes
+        with the rows' or it would be over half full. Rebuilding the index of DQL's
+        tables takes seconds, and growing the rows by half leaves its size unchanged in
+        about two growths of five."""
         rows, free, cells, used, freed = (int(c) for c in self.counts)
         if self.sparse:
             need = used + max(0, (n if entries is None else entries) - freed)
@@ -82,9 +89,10 @@ class QTable:
             per_row = (self.keys, 0), (self.owner, EMPTY), (self.best, 0.0), (self.policy, EMPTY)
             for array, fill in (*per_row, (self.free, 0), values):
                 _extend(array, capacity, fill)
-        elif cells + n <= len(self.index) // 2:
+        size = _index_size(len(self.owner))
+        if size == len(self.index) and cells + n <= size // 2:
             return
-        self.index = np.full(_index_size(len(self.owner)), EMPTY, np.int32)
+        self.index = np.full(size, EMPTY, np.int32)
         self.counts[CELLS] = rehash(self.index, self.keys, self.owner, rows)
 
     def rows_of(self, slot: int) -> np.ndarray:

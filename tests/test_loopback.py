@@ -1,6 +1,8 @@
 """The components on the in-process bus: determinism, batching, what agents receive,
 and rejection of malformed messages on every topic."""
 
+import logging
+import re
 import time
 
 import msgpack
@@ -42,9 +44,17 @@ def test_another_seed_gives_other_rows(reference_rows):
     assert run_loopback(RunConfig(**{**CONFIG.to_dict(), "seed": 6})).rows != reference_rows
 
 
-def test_dql_runs_and_differs(reference_rows):
+def test_dql_runs_and_differs_and_its_agents_say_when_their_tables_grew(reference_rows, caplog):
+    caplog.set_level(logging.INFO)
     rows = run_loopback(RunConfig(**{**CONFIG.to_dict(), "algorithm": "dql"})).rows
     assert len(rows) == len(reference_rows) and rows != reference_rows
+    growths = {agent: [] for agent in CONFIG.agent_ids}
+    for record in caplog.records:
+        if grew := re.match(r"its Q-tables grew to (\d+) rows in tick (\d+),", record.getMessage()):
+            growths[record.name.removeprefix("moomdp.")].append(grew.groups())
+    # DQL's agents index the same concrete states, so their tables grow at the same ticks
+    (same,) = {tuple(agent) for agent in growths.values()}
+    assert [int(rows) for rows, _ in same] == [2048, 3072, 4608, 6912, 10368, 15552, 23328, 34992]
 
 
 class RecordingBus(LoopbackBus):
@@ -332,16 +342,17 @@ def test_a_component_that_routes_stays_until_the_orchestrator_has_left(routes):
 
 
 class LosingBus(LoopbackBus):
-    """Loses the ``nth`` message published on ``key``, for every subscriber."""
+    """Loses the ``nth`` message published on ``key`` (with ``after``, that one and every
+    one after it), for every subscriber."""
 
-    def __init__(self, key: str, nth: int) -> None:
+    def __init__(self, key: str, nth: int, after: bool = False) -> None:
         super().__init__()
-        self.key, self.nth, self.seen = key, nth, 0
+        self.key, self.nth, self.after, self.seen = key, nth, after, 0
 
     def publish(self, key: str, payload: bytes) -> None:
         if key == self.key:
             self.seen += 1
-            if self.seen == self.nth:
+            if self.seen == self.nth or (self.after and self.seen > self.nth):
                 return
         super().publish(key, payload)
 
@@ -358,7 +369,22 @@ def test_a_lost_step_message_is_sent_again_and_changes_nothing(
     agents = [AgentNode(bus, "t", a) for a in CONFIG.agent_ids]
     serve(bus, [orch, env, *agents])
     assert orch.rows == reference_rows
-    assert f"no action from {silent} for tick 50 yet; sending it again" in caplog.text
+    assert caplog.text.count("sending its state again") == 1
+    assert f"no action from {silent} for tick 50 in 1 s; sending its state again" in caplog.text
+    assert re.search(r"every action of tick 50 in, 1\.\d s after its state", caplog.text)
     # the agents that had answered say so: which way the message was lost shows in their logs
     assert caplog.text.count("the state of tick 50 came again; answering it again") == answered
     assert env.rejections.total == 0 and not any(a.rejections.total for a in agents)
+
+
+def test_a_tick_without_answers_is_sent_again_ever_more_slowly_until_the_timeout(caplog):
+    """A silent agent's tick goes out again after 1, 3 and 7 s: a pause that is only slow
+    (a Q-table growing) is answered a few times, and a run whose agent is gone ends."""
+    bus = LosingBus("moomdp/t/action/miner-1", nth=50, after=True)
+    orch, env = Orchestrator(bus, CONFIG), EnvServer(bus, "t", timeout=8.0)
+    agents = [AgentNode(bus, "t", a) for a in CONFIG.agent_ids]
+    with pytest.raises(RunError, match="no action from miner-1 for tick 50 within 8 s"):
+        serve(bus, [orch, env, *agents])
+    resent = re.findall(r"no action from miner-1 for tick 50 in (\d+) s; sending its state", caplog.text)
+    assert resent == ["1", "3", "7"]
+    assert caplog.text.count("the state of tick 50 came again; answering it again") == 3 * 3

@@ -23,6 +23,23 @@ def test_rows_are_found_again_after_growing_far_past_the_capacity():
     assert np.array_equal(table.rows_of(0), [len(keys)])
 
 
+def test_growing_rebuilds_the_index_only_when_its_size_changes():
+    """Rebuilding DQL's index takes seconds; rows grown by half often keep its size."""
+    table = QTable(width=1, n_actions=1, slots=1, capacity=1024)
+    growths = []  # (rows, index cells, whether the index was rebuilt)
+    for r in range(20_000):
+        rows, index = len(table.owner), table.index
+        table.reserve(1)
+        if len(table.owner) != rows:
+            growths.append((len(table.owner), len(table.index), table.index is not index))
+        add(table.index, table.keys, table.owner, table.counts, table.free, 0, np.array([r], np.int32))
+    assert growths == [
+        (2048, 4096, True), (3072, 8192, True), (4608, 16384, True), (6912, 16384, False),
+        (10368, 32768, True), (15552, 32768, False), (23328, 65536, True),
+    ]  # fmt: skip
+    assert [table.lookup(0, (r,)) for r in range(20_000)] == list(range(20_000))
+
+
 def test_rows_of_a_dropped_trial_are_reused_cleared_without_growing_or_filling_the_index():
     table = QTable(width=2, n_actions=2, slots=40, capacity=32)
     keys = [(a, b) for a in range(4) for b in range(4)]
