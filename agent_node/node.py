@@ -1,8 +1,8 @@
-"""An agent node: one agent's learners (one per trial), fed by ``state``.
+"""An agent node: one agent's learners (one per trial and algorithm), fed by ``state``.
 
 It subscribes to ``config``, ``control`` and ``state``, never to ``action/**``: nothing
-it receives carries another agent's action, except in a run of a learner that must
-observe the joint action (MAQL), whose state messages carry it.
+it receives carries another agent's action, except the joint actions of the trials of a
+learner that must observe them (MAQL), which the state messages carry.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from moomdp.agent import LearningAgent
+from moomdp.agent import Entries, LearningAgent
 from moomdp.bus import Bus
 from moomdp.component import Participant, RunError
 from moomdp.config import RunConfig
@@ -37,7 +37,7 @@ says why the answer was late (DQL's tables, gigabytes by the end, take seconds).
 
 
 class AgentTrial:
-    """What the node keeps per trial: its slot of the agent."""
+    """What the node keeps per trial: its slot of the agent of its algorithm."""
 
     def __init__(self, agent: LearningAgent, slot: int) -> None:
         self.agent, self.slot = agent, slot
@@ -71,26 +71,31 @@ class AgentNode(Participant):
                 f"(its agents are {', '.join(config.agent_ids)})"
             )
         self.codec = LearningAgent.codec(config)
-        self.agent = LearningAgent(config, self.ident)
-        self.first = config.first_trial
-        self.trials = {t: AgentTrial(self.agent, t - self.first) for t in config.trial_numbers}
-        self.observes_joint = config.roles[config.agent_ids.index(self.ident)].observes_joint
+        self.agents = [LearningAgent(config, self.ident, a) for a in config.algorithms]
+        self.first, self.period = config.first_trial, config.trials  # trials of each algorithm
+        self.trials = {t: self._place(t) for t in config.trial_numbers}
 
     def new_trial(self, trial: int) -> AgentTrial:
-        slot = trial - self.first
-        self.agent.start(slot)
-        return AgentTrial(self.agent, slot)
+        handle = self._place(trial)
+        handle.agent.start(handle.slot)
+        return handle
 
     def release(self, trials: Sequence[int]) -> None:
         for trial in trials:
             if trial in self.trials:
-                self.agent.release(self.trials[trial].slot)
+                self.trials[trial].agent.release(self.trials[trial].slot)
         super().release(trials)
 
     def restore(self, state: dict, tick_base: int) -> None:
         super().restore(state, tick_base)
         for trial in self.released:
-            self.agent.release(trial - self.first)
+            handle = self._place(trial)
+            handle.agent.release(handle.slot)
+
+    def _place(self, trial: int) -> AgentTrial:
+        """The agent (that of the trial's algorithm) and slot of a trial on the wire."""
+        a, slot = divmod(trial - self.first, self.period)
+        return AgentTrial(self.agents[a], slot)
 
     def rewind(self, tick_base: int) -> None:
         self.last_tick, self.last_reply = tick_base, b""
@@ -110,33 +115,55 @@ class AgentNode(Participant):
             if tick <= self.last_tick:
                 raise ProtocolError("stale tick")
             e = columns(msg, STATE_COLUMNS)
-            objects = self.codec.arrays(msg.get("objects"), len(e["trial"]))
-            joint = self._joint(msg, len(e["trial"])) if self.observes_joint else None
+            n = len(e["trial"])
+            objects = self.codec.arrays(msg.get("objects"), n)
+            entries = Entries(
+                e["trial"], e["episode"], e["step"], e["evaluation"], e["reward"], e["done"],
+                objects["miner"], objects["gold"],
+            )  # fmt: skip
+            parts = self._parts(entries.trials)
+            joint = [self._joint(msg, len(mine)) if agent.observes_joint else None for agent, mine in parts]
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
             return
-        rows, start = self.agent.table.capacity, time.monotonic()
-        fault, actions, sizes = self.agent.observe(
-            e["trial"], e["episode"], e["step"], e["evaluation"], e["reward"], e["done"],
-            objects["miner"], objects["gold"], joint,
-        )  # fmt: skip
-        if self.agent.table.capacity != rows:
-            took = time.monotonic() - start
-            self.log.log(
-                logging.WARNING if took >= SLOW else logging.INFO,
-                "its Q-tables grew to %d rows in tick %d, which took %.1f s",
-                self.agent.table.capacity, tick, took,
-            )  # fmt: skip
+        # every agent checks its entries before any learns: a bad tick changes nothing
+        fault = next(filter(None, (agent.check(entries, mine) for agent, mine in parts)), "")
         if fault:
             self.rejections.add(key, fault)
             return
+        actions, sizes = np.empty(n, np.uint8), np.empty(n, np.uint32)
+        for (agent, mine), u in zip(parts, joint):
+            rows, start = agent.table.capacity, time.monotonic()
+            agent.learn(entries, mine, u, actions, sizes)
+            if agent.table.capacity != rows:
+                took = time.monotonic() - start
+                self.log.log(
+                    logging.WARNING if took >= SLOW else logging.INFO,
+                    "its %s Q-tables grew to %d rows in tick %d, which took %.1f s",
+                    agent.algorithm, agent.table.capacity, tick, took,
+                )  # fmt: skip
         self.last_tick = tick
         reply = column_bytes(ACTION_COLUMNS, actions=actions, entries=sizes)
         self.last_reply = encode("action", self.keys.run_id, agent=self.ident, tick=tick, **reply)
         self.bus.publish(self.action_key, self.last_reply)
 
+    def _parts(self, trials: np.ndarray) -> list[tuple[LearningAgent, np.ndarray]]:
+        """Each agent (one per algorithm) with the positions of its entries in the tick.
+
+        Raises:
+            ProtocolError: an entry of no algorithm's trial.
+        """
+        if len(self.agents) == 1:  # the agent's own check tells a trial out of range
+            return [(self.agents[0], np.arange(len(trials)))]
+        which = (trials.astype(np.int64) - self.first) // self.period
+        parts = [(agent, np.flatnonzero(which == a)) for a, agent in enumerate(self.agents)]
+        if sum(len(mine) for _, mine in parts) != len(trials):
+            raise ProtocolError("unknown or finished trial")
+        return parts
+
     def _joint(self, msg: dict, n: int) -> np.ndarray:
-        """The (n, miners) joint actions u_{k-1} that led to the state's ``n`` entries.
+        """The (n, miners) joint actions u_{k-1} that led to the ``n`` entries of MAQL's
+        trials, in entry order.
 
         Raises:
             ProtocolError: the message has none, or not one valid action per miner and entry.

@@ -202,7 +202,7 @@ def loopback_with_memory(config: RunConfig) -> tuple[dict, int]:
     def measuring_release(self, trials):
         if self.ident == "miner-0":
             for t in trials:
-                held[t] = self.agent.table.memory_bytes(self.trials[t].slot)
+                held[t] = self.trials[t].agent.table.memory_bytes(self.trials[t].slot)
         release(self, trials)
 
     AgentNode.release = measuring_release

@@ -88,6 +88,7 @@ class EnvServer(Participant):
         self.agents = config.agent_ids
         self.action_range = {r.id: r.n_actions for r in config.roles}
         self.publish_joint = any(r.observes_joint for r in config.roles)
+        self.observes_joint = config.observes_joint  # per slot
         self.codec = StateCodec.of(domain)
         self.envs = Environments(
             domain, self.codec, config.seed, config.first_trial, config.slots, config.trials
@@ -160,8 +161,8 @@ class EnvServer(Participant):
         self.sent_at, self.waited = time.monotonic(), RESEND
         self.deadline = self.sent_at + self.timeout
         entries, objects = self.envs.entries(slots)
-        if self.publish_joint:
-            entries["joint"] = self.last_joint[slots].tobytes()
+        if self.publish_joint:  # of the entries of MAQL's trials, in entry order
+            entries["joint"] = self.last_joint[slots[self.observes_joint[slots]]].tobytes()
         self.state_msg = encode("state", self.keys.run_id, tick=self.tick_no, objects=objects, **entries)
         self.bus.publish(self.keys.state, self.state_msg)
 

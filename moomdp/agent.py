@@ -1,16 +1,20 @@
-"""One agent over all the trials its node runs: κ, its learner and the transitions it
-waits to learn from, per trial slot (trial number minus the run's first trial).
+"""One agent's learners of one algorithm over all the trials its node runs: κ, the
+learner and the transitions it waits to learn from, per trial slot (trial number minus
+the first of the algorithm's trials on the wire).
 
-A tick's entries go through :func:`observe_entries`, compiled: per entry κ, the
-update of the last transition, and the next action, with each trial's own rows
-(:mod:`moomdp.qtable`) and generator (:mod:`moomdp.mt19937`), so a trial's numbers
-depend on nothing but its own observations.
+A tick's entries go through two compiled calls: :func:`check_entries`, which refuses a
+tick with an entry that is not the next one of a known trial before anything changes,
+then :func:`learn_entries`: per entry κ, the update of the last transition, and the
+next action, with each trial's own rows (:mod:`moomdp.qtable`) and generator
+(:mod:`moomdp.mt19937`), so a trial's numbers depend on nothing but its own
+observations. Both take the positions of the agent's entries in the tick, so a node
+whose run holds several algorithms hands each agent its own without copying them.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -27,12 +31,14 @@ from moomdp.seeding import generator
 KEY_CLASSES = ("miner", "gold")
 
 # columns of LearningAgent.track: the last (episode, step) observed, the (s̃, a) still
-# to learn from (PREV_ROW EMPTY: none), the last tick with an entry of the trial (a
-# second entry in one tick is a duplicate), and the classes κ abstracts in the trial's
-# algorithm (ABSTRACT_MINERS | ABSTRACT_GOLD)
-EPISODE, STEP, PREV_ROW, PREV_ACTION, SEEN, ABSTRACTED = range(6)
+# to learn from (PREV_ROW EMPTY: none), and the last tick with an entry of the trial (a
+# second entry in one tick is a duplicate)
+EPISODE, STEP, PREV_ROW, PREV_ACTION, SEEN = range(5)
+# the classes κ abstracts (ints[ABSTRACTED]), as bits
 ABSTRACT_MINERS, ABSTRACT_GOLD = 1, 2
-# what observe_entries returns for a bad entry, as (index + 1) * len(FAULTS) + fault
+KAPPA_BITS = {"miner": ABSTRACT_MINERS, "gold": ABSTRACT_GOLD}
+ABSTRACTED = 10
+# what check_entries returns for a bad entry, as (index + 1) * len(FAULTS) + fault
 FAULTS = (
     "",
     "unknown or finished trial",
@@ -46,33 +52,47 @@ N_FAULTS = len(FAULTS)
 DOOQ_RULE, Q_RULE = 0, 1
 
 
-class LearningAgent:
-    """Agent ``agent_id``'s learners in every trial of ``config``, following
-    Algorithm 1 step by step. A MAQL learner learns from the joint action u_{k-1}
-    instead of its own a_{k-1}."""
+class Entries(NamedTuple):
+    """A tick's entries, one per trial, as the state message's columns: ``miners`` and
+    ``gold`` are (n, count) codes."""
 
-    def __init__(self, config: RunConfig, agent_id: str) -> None:
+    trials: np.ndarray
+    episode: np.ndarray
+    step: np.ndarray
+    evaluation: np.ndarray
+    reward: np.ndarray
+    done: np.ndarray
+    miners: np.ndarray
+    gold: np.ndarray
+
+
+class LearningAgent:
+    """Agent ``agent_id``'s learners of ``algorithm`` (by default the run's first) in
+    every trial of ``config``, following Algorithm 1 step by step. A MAQL learner
+    learns from the joint action u_{k-1} instead of its own a_{k-1}."""
+
+    def __init__(self, config: RunConfig, agent_id: str, algorithm: str | None = None) -> None:
+        algorithm = algorithm or config.algorithms[0]
         place = config.agent_ids.index(agent_id)
-        role = config.roles[place]
+        role = roles(algorithm, config.spec)[place]
         spec = config.spec
         codec = self.codec(config)
-        self.agent_id, self.seed, self.first = agent_id, config.seed, config.first_trial
-        self.period = config.trials  # slot s is trial first + s % period of its algorithm
-        slots = config.slots
-        joint = config.algorithm == "maql"
+        self.agent_id, self.algorithm, self.seed = agent_id, algorithm, config.seed
+        self.first_trial = config.first_trial
+        # on the wire the a-th algorithm's trial i is first_trial + a * trials + i
+        self.first = config.first_trial + config.algorithms.index(algorithm) * config.trials
+        slots = config.trials
+        self.observes_joint = joint = role.observes_joint
         table_actions = spec.n_actions**spec.miners if joint else role.n_actions
         # MAQL's rows are sparse: a state sees a handful of its 125 joint actions
         self.table = QTable(spec.miners + spec.gold, table_actions, slots, sparse=joint)
         self.mt, self.pos = mt19937.streams(slots)
-        self.track = np.zeros((slots, 6), np.int64)
-        for a, algorithm in enumerate(config.algorithms):
-            abstracted = roles(algorithm, spec)[place].abstracted
-            flags = ABSTRACT_MINERS * ("miner" in abstracted) + ABSTRACT_GOLD * ("gold" in abstracted)
-            self.track[a * config.trials : (a + 1) * config.trials, ABSTRACTED] = flags
+        self.track = np.zeros((slots, 5), np.int64)
         self.released = np.zeros(slots, np.bool_)
+        abstracted = sum(bit for name, bit in KAPPA_BITS.items() if name in role.abstracted)
         self.ints = np.array(
             [
-                DOOQ_RULE if config.algorithms[0] in ("dooq", "dql") else Q_RULE,  # so are all of them
+                DOOQ_RULE if algorithm in ("dooq", "dql") else Q_RULE,
                 role.view,
                 spec.miners,
                 role.n_actions,  # the range of the action it sends
@@ -81,6 +101,7 @@ class LearningAgent:
                 *(len(codec.values[name]) for name in KEY_CLASSES),  # the codes of each class
                 joint,  # the table is sparse
                 table_actions,
+                abstracted,
             ],
             np.int64,
         )
@@ -97,9 +118,9 @@ class LearningAgent:
     def start(self, slot: int) -> None:
         """A fresh trial in ``slot``: empty table, generator (seed, trial, agent)."""
         self.table.drop(slot)
-        trial = self.first + slot % self.period
+        trial = self.first_trial + slot
         mt19937.load(self.mt, self.pos, slot, generator(self.seed, trial, self.agent_id).getstate())
-        self.track[slot, :ABSTRACTED] = (-1, -1, EMPTY, 0, 0)
+        self.track[slot] = (-1, -1, EMPTY, 0, 0)
         self.released[slot] = False
 
     def release(self, slot: int) -> None:
@@ -107,47 +128,58 @@ class LearningAgent:
         self.table.drop(slot)
         self.released[slot] = True
 
-    def observe(
+    def check(self, entries: Entries, mine: np.ndarray) -> str:
+        """Why the entries at positions ``mine`` cannot be learned from this tick ("" if
+        they can): one that is not the next one of a known trial of this agent. Changes
+        nothing but what makes a second entry of a trial in the tick a duplicate."""
+        self.ticks += 1
+        fault = check_entries(*entries, mine, self.first, self.ticks, self.released, self.track, self.ints)
+        return FAULTS[fault % N_FAULTS]
+
+    def learn(
         self,
-        trials: np.ndarray,
-        episode: np.ndarray,
-        step: np.ndarray,
-        evaluation: np.ndarray,
-        reward: np.ndarray,
-        done: np.ndarray,
-        miners: np.ndarray,
-        gold: np.ndarray,
-        joint: np.ndarray | None = None,
+        entries: Entries,
+        mine: np.ndarray,
+        joint: np.ndarray | None,
+        actions: np.ndarray,
+        sizes: np.ndarray,
+    ) -> None:
+        """After :meth:`check` passed them: learn from the last transition of each
+        entry at ``mine`` and write its action (``NO_ACTION`` once the episode is over)
+        and its trial's Q-table size at the same positions of ``actions`` and
+        ``sizes``. ``joint`` is the (len(mine), miners) u_{k-1} of a MAQL learner."""
+        self.table.reserve(len(mine))
+        t = self.table
+        learn_entries(
+            *entries, mine, np.zeros((0, 0), np.uint8) if joint is None else joint,
+            self.first, self.track, self.mt, self.pos,
+            t.keys, t.owner, t.q, t.best, t.policy, t.index, t.counts, t.free, t.entries,
+            t.head, t.links, t.values, t.free_entries,
+            self.ints, self.floats, actions, sizes,
+        )  # fmt: skip
+
+    def observe(
+        self, entries: Entries, joint: np.ndarray | None = None
     ) -> tuple[str, np.ndarray, np.ndarray]:
-        """Learn from each entry's last transition and pick its action (``NO_ACTION``
-        once the episode is over). ``miners`` and ``gold`` are (n, count) codes,
-        ``joint`` the (n, miners) u_{k-1} for MAQL.
+        """:meth:`check`, then :meth:`learn`, with every entry this agent's.
 
         Returns:
             ("", actions, the entries' Q-table sizes), or (the fault, ...) with
             nothing changed when an entry is not the next one of a known trial.
         """
-        n = len(trials)
-        self.table.reserve(n)
-        self.ticks += 1
-        actions = np.empty(n, np.uint8)
-        sizes = np.empty(n, np.uint32)
-        t = self.table
-        fault = observe_entries(
-            trials, episode, step, evaluation, reward, done, miners, gold,
-            np.zeros((0, 0), np.uint8) if joint is None else joint,
-            self.first, self.ticks, self.released, self.track, self.mt, self.pos,
-            t.keys, t.owner, t.q, t.best, t.policy, t.index, t.counts, t.free, t.entries,
-            t.head, t.links, t.values, t.free_entries,
-            self.ints, self.floats, actions, sizes,
-        )  # fmt: skip
-        return FAULTS[fault % N_FAULTS], actions, sizes
+        n = len(entries.trials)
+        every = np.arange(n)
+        actions, sizes = np.empty(n, np.uint8), np.empty(n, np.uint32)
+        fault = self.check(entries, every)
+        if not fault:
+            self.learn(entries, every, joint, actions, sizes)
+        return fault, actions, sizes
 
-    def key(self, objects: Mapping[str, Sequence[int]], slot: int = 0) -> tuple[int, ...]:
-        """κ(s, z) of one state in codes, as the codes its row is stored under in ``slot``."""
+    def key(self, objects: Mapping[str, Sequence[int]]) -> tuple[int, ...]:
+        """κ(s, z) of one state in codes, as the codes its rows are stored under."""
         key = np.empty(self.table.keys.shape[1], np.int32)
         miners, gold = (np.fromiter(objects[name], np.int64).reshape(1, -1) for name in KEY_CLASSES)
-        kappa(miners, gold, 0, self.ints[1], self.ints[2], self.track[slot, ABSTRACTED], key)
+        kappa(miners, gold, 0, self.ints[1], self.ints[2], self.ints[ABSTRACTED], key)
         return tuple(key.tolist())
 
     def value(self, slot: int, key: tuple[int, ...], action: int) -> float:
@@ -209,18 +241,15 @@ def _sort(key: np.ndarray, lo: int, hi: int) -> None:
 
 
 @kernel
-def observe_entries(
-    trials, episode, step, evaluation, reward, done, miners, gold, joint,
-    first, tick, released, track, mt, pos,
-    keys, owner, q, best, policy, index, counts, free, entries,
-    head, links, values, free_entries,
-    ints, floats, actions, sizes,
+def check_entries(
+    trials, episode, step, evaluation, reward, done, miners, gold, mine, first, tick, released, track, ints
 ):  # fmt: skip
-    """Check every entry, then learn and act on each; see :meth:`LearningAgent.observe`.
-    Returns 0, or the first bad entry as ``(i + 1) * len(FAULTS) + fault``."""
+    """See :meth:`LearningAgent.check`. Returns 0, or the first bad entry as
+    ``(i + 1) * len(FAULTS) + fault``."""
     n_faults = N_FAULTS
     slots = len(track)
-    for i in range(len(trials)):
+    for j in range(len(mine)):
+        i = mine[j]
         s = np.int64(trials[i]) - first
         if s < 0 or s >= slots or released[s]:
             return (i + 1) * n_faults + 1
@@ -241,14 +270,27 @@ def observe_entries(
         for o in range(gold.shape[1]):
             if gold[i, o] >= ints[7]:
                 return (i + 1) * n_faults + 6
-    rule, view, m, n_moves, place, radix, sparse, n_table = (
-        ints[0], ints[1], ints[2], ints[3], ints[4], ints[5], ints[8], ints[9]
+    return 0
+
+
+@kernel
+def learn_entries(
+    trials, episode, step, evaluation, reward, done, miners, gold, mine, joint,
+    first, track, mt, pos,
+    keys, owner, q, best, policy, index, counts, free, entries,
+    head, links, values, free_entries,
+    ints, floats, actions, sizes,
+):  # fmt: skip
+    """See :meth:`LearningAgent.learn`; ``joint[j]`` belongs to entry ``mine[j]``."""
+    rule, view, m, n_moves, place, radix, sparse, n_table, abstracted = (
+        ints[0], ints[1], ints[2], ints[3], ints[4], ints[5], ints[8], ints[9], ints[ABSTRACTED]
     )  # fmt: skip
     gamma, alpha, epsilon = floats[0], floats[1], floats[2]
     key = np.empty(keys.shape[1], np.int32)
-    for i in range(len(trials)):
+    for j in range(len(mine)):
+        i = mine[j]
         s = np.int64(trials[i]) - first
-        kappa(miners, gold, i, view, m, track[s, ABSTRACTED], key)
+        kappa(miners, gold, i, view, m, abstracted, key)
         learning = evaluation[i] == 0
         if step[i] == 0:
             track[s, PREV_ROW] = EMPTY
@@ -260,7 +302,7 @@ def observe_entries(
             if radix:
                 action = 0
                 for o in range(joint.shape[1]):
-                    action = action * radix + joint[i, o]
+                    action = action * radix + joint[j, o]
             following = EMPTY if done[i] == TERMINAL else find(index, keys, owner, s, key)
             if rule == DOOQ_RULE:
                 target = reward[i]
@@ -301,4 +343,3 @@ def observe_entries(
                 track[s, PREV_ROW] = row
                 track[s, PREV_ACTION] = action
         sizes[i] = entries[s]
-    return 0

@@ -16,10 +16,12 @@ from dataclasses import dataclass
 from moomdp.goldmine import GoldmineSpec
 
 ALGORITHMS = ("dooq", "dql", "maql", "saql")
-SHARE_NODES = ("dooq", "dql")
-"""Learners whose nodes differ only in κ (one node per miner, DOO-Q's update and policy,
-no joint action), so one run can hold trials of each: its ticks, the fixed cost of a
-distributed run, then serve both."""
+SHARE_NODES = ("dooq", "dql", "maql")
+"""Learners with the same nodes (one per miner, each sending its own miner's move), so
+one run can hold trials of each: its ticks, the fixed cost of a distributed run, then
+serve them all. Each node holds one :class:`~moomdp.agent.LearningAgent` per learner;
+with MAQL among them, the nodes also receive the joint actions of MAQL's trials, and
+only of those."""
 ALPHA = 0.2
 MAX_JOINT_ACTIONS = 3125
 """MAQL's row holds a value per joint action (q ** miners): 5 actions, up to 5 miners."""

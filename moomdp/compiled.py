@@ -47,11 +47,16 @@ INT, VOID = Arg("i8"), None
 _column = array("u4", readonly=True)
 _ro_u1, _ro_grid = array("u1", readonly=True), array("u1", 2, readonly=True)
 _index, _keys, _owner, _free = array("i4"), array("i2", 2), array("i4"), array("i4")
+# a tick's entries (agent.Entries) as they come from a message, and the positions of an agent's
+_entries = (_column, _column, _column, _ro_u1, array("f8", readonly=True), _ro_u1, _ro_grid, _ro_grid)
+_mine = array("i8", readonly=True)
 
 EXPORTS: dict[str, tuple[Arg | None, tuple[Arg, ...]]] = {
-    "agent.observe_entries": (INT, (
-        _column, _column, _column, _ro_u1, array("f8", readonly=True), _ro_u1, _ro_grid, _ro_grid,
-        _ro_grid, INT, INT, array("b1"), array("i8", 2), array("u4", 2), array("i8"),
+    "agent.check_entries": (INT, (
+        *_entries, _mine, INT, INT, array("b1"), array("i8", 2), array("i8"),
+    )),
+    "agent.learn_entries": (VOID, (
+        *_entries, _mine, _ro_grid, INT, array("i8", 2), array("u4", 2), array("i8"),
         _keys, _owner, array("f8", 2), array("f8"), array("i2"), _index, array("i8"), _free,
         array("i8"), array("i4"), array("i4", 2), array("f8"), array("i4"), array("i8"), array("f8"),
         array("u1"), array("u4"),

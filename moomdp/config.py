@@ -8,6 +8,8 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
+import numpy as np
+
 from moomdp.algorithms import ALGORITHMS, MAX_JOINT_ACTIONS, SHARE_NODES, Role, roles
 from moomdp.goldmine import PRESETS, GoldmineSpec
 from moomdp.protocol import NO_ACTION
@@ -74,7 +76,7 @@ class RunConfig:
             (
                 len(set(self.algorithms)) == len(self.algorithms)
                 and (len(self.algorithms) == 1 or all(a in SHARE_NODES for a in self.algorithms)),
-                f"only {' and '.join(SHARE_NODES)} share a run (their nodes differ only in what they see)",
+                f"only {', '.join(SHARE_NODES)} share a run (their nodes are alike: one per miner)",
             ),
             (self.preset in PRESETS, f"preset must be one of {', '.join(PRESETS)}"),
             (self.trials >= 1, "trials must be at least 1"),
@@ -96,7 +98,7 @@ class RunConfig:
         for ok, message in checks:
             if not ok:
                 raise ConfigError(message)
-        if self.algorithm == "maql" and self.spec.n_actions**self.miners > MAX_JOINT_ACTIONS:
+        if "maql" in self.algorithms and self.spec.n_actions**self.miners > MAX_JOINT_ACTIONS:
             raise ConfigError(
                 f"maql on {self.miners} miners has {self.spec.n_actions**self.miners:,} joint actions "
                 f"per state; at most {MAX_JOINT_ACTIONS:,}"
@@ -148,9 +150,19 @@ class RunConfig:
 
     @cached_property
     def roles(self) -> tuple[Role, ...]:
-        """The agent nodes this run needs, in agent order (the first algorithm's: those
-        that share a run have the same nodes)."""
-        return roles(self.algorithms[0], self.spec)
+        """The agent nodes this run needs, in agent order: the first algorithm's (those
+        that share a run have the same nodes), receiving the joint action if any of
+        the algorithms learns from it."""
+        joint = any(roles(a, self.spec)[0].observes_joint for a in self.algorithms)
+        nodes = roles(self.algorithms[0], self.spec)
+        return tuple(dataclasses.replace(r, observes_joint=joint) for r in nodes)
+
+    @cached_property
+    def observes_joint(self) -> np.ndarray:
+        """Per trial on the wire (minus first_trial), whether its algorithm learns from
+        the joint action: the only trials whose joint actions go to the agent nodes."""
+        joint = [roles(a, self.spec)[0].observes_joint for a in self.algorithms]
+        return np.repeat(np.array(joint, np.bool_), self.trials)
 
     @cached_property
     def agent_ids(self) -> tuple[str, ...]:

@@ -5,6 +5,7 @@ import random
 import numpy as np
 
 from moomdp import mt19937
+from moomdp.agent import Entries
 from moomdp.qtable import EMPTY, UNSEEN
 
 
@@ -24,10 +25,10 @@ def observe(agent, episode, step, evaluation, reward, done, codes, joint=None, t
     """One entry through ``agent.observe``; returns its action."""
     u4 = lambda v: np.array([v], np.uint32)  # noqa: E731
     u1 = lambda v: np.array([v], np.uint8)  # noqa: E731
-    fault, actions, _ = agent.observe(
+    entries = Entries(
         u4(trial), u4(episode), u4(step), u1(evaluation), np.array([reward]), u1(done),
         np.array([codes["miner"]], np.uint8), np.array([codes["gold"]], np.uint8),
-        None if joint is None else np.array([joint], np.uint8),
     )  # fmt: skip
+    fault, actions, _ = agent.observe(entries, None if joint is None else np.array([joint], np.uint8))
     assert fault == "", fault
     return int(actions[0])

@@ -50,7 +50,7 @@ def test_dql_runs_and_differs_and_its_agents_say_when_their_tables_grew(referenc
     assert len(rows) == len(reference_rows) and rows != reference_rows
     growths = {agent: [] for agent in CONFIG.agent_ids}
     for record in caplog.records:
-        if grew := re.match(r"its Q-tables grew to (\d+) rows in tick (\d+),", record.getMessage()):
+        if grew := re.match(r"its dql Q-tables grew to (\d+) rows in tick (\d+),", record.getMessage()):
             growths[record.name.removeprefix("moomdp.")].append(grew.groups())
     # DQL's agents index the same concrete states, so their tables grow at the same ticks
     (same,) = {tuple(agent) for agent in growths.values()}
@@ -226,17 +226,67 @@ def test_missing_component_times_out_naming_it():
         serve(bus, comps)
 
 
-@pytest.mark.parametrize("parallel", [0, 3])
-def test_dooq_and_dql_in_one_run_give_the_rows_of_each_run_alone(parallel):
-    """Their trials share ticks and nodes, yet each sees its own κ and generators; with
-    3 trials in flight of 4, messages mix the two and the second DQL trial waits."""
+@pytest.mark.parametrize("parallel", [0, 4])
+def test_learners_in_one_run_give_the_rows_of_each_run_alone(parallel):
+    """Their trials share ticks and nodes, yet each sees its own κ, learner and
+    generators; with 4 trials in flight of 6, messages mix the three."""
     common = dict(run_id="t", trials=2, episodes=60, eval_every=20, seed=5, parallel_trials=parallel)
-    both = run_loopback(RunConfig(algorithm="dooq,dql", **common))
-    alone = [run_loopback(RunConfig(algorithm=a, **common)) for a in ("dooq", "dql")]
-    assert sorted(both.rows) == sorted(alone[0].rows + alone[1].rows)
-    assert {r.algorithm for r in both.rows} == {"dooq", "dql"}
-    each = [(a, o.summary()["trial_steps"]) for a, o in zip(("dooq", "dql"), alone)]
-    assert both.summary()["trial_steps"] == {f"{a}/{t}": n for a, steps in each for t, n in steps.items()}
+    together = run_loopback(RunConfig(algorithm="dooq,dql,maql", **common))
+    algorithms = ("dooq", "dql", "maql")
+    alone = [run_loopback(RunConfig(algorithm=a, **common)) for a in algorithms]
+    assert sorted(together.rows) == sorted(row for o in alone for row in o.rows)
+    assert {r.algorithm for r in together.rows} == set(algorithms)
+    each = [(a, o.summary()["trial_steps"]) for a, o in zip(algorithms, alone)]
+    expected = {f"{a}/{t}": n for a, steps in each for t, n in steps.items()}
+    assert together.summary()["trial_steps"] == expected
+
+
+def test_a_run_with_maql_sends_the_joint_actions_of_its_trials_only():
+    bus = RecordingBus()
+    config = RunConfig(run_id="t", algorithm="dooq,maql", trials=1, episodes=20, eval_every=10)
+    comps = [Orchestrator(bus, config), EnvServer(bus, "t")]
+    comps += [AgentNode(bus, "t", a) for a in config.agent_ids]
+    serve(bus, comps)
+    node = comps[2]
+    states = [decode(p, "state", "t") for owner, key, p in bus.deliveries if owner is node and "state" in key]
+    both = 0
+    for msg in states:
+        trials = columns(msg, STATE_COLUMNS)["trial"].tolist()
+        assert len(msg["joint"]) == 3 * trials.count(1)  # trial 1 on the wire is MAQL's trial 0
+        both += trials.count(0) == trials.count(1) == 1
+    assert both > 100
+
+
+def test_a_tick_that_one_learner_of_a_node_refuses_changes_none_of_them():
+    """An entry of MAQL's trial out of sequence after a good one of DOO-Q's: the node
+    refuses the tick, and DOO-Q's learner has not learned or drawn from it."""
+    config = RunConfig(run_id="t", algorithm="dooq,maql", trials=1)
+    keys = Keys("t")
+
+    def answer(*ticks):
+        bus = LoopbackBus()
+        node = AgentNode(bus, "t", "miner-0")
+        node.configure(config)
+        node.config = config
+        answers = []
+        bus.subscribe(keys.action("miner-0"), lambda _, msg: answers.append(decode(msg, "action", "t")))
+        for tick, steps in enumerate(ticks, 1):
+            entries = column_bytes(
+                STATE_COLUMNS, trial=[0, 1], episode=[0, 0], step=steps, evaluation=[0, 0], reward=[0.0, 0.0],
+                done=[0, 0],
+            )  # fmt: skip
+            objects = {"miner": bytes(range(6)), "gold": bytes(range(12))}
+            state = encode("state", "t", tick=tick, objects=objects, joint=bytes(3), **entries)
+            bus.publish(keys.state, state)
+            bus.dispatch(0.0)
+        return node, answers
+
+    refused, answers = answer([0, 5], [0, 0])
+    fresh, expected = answer([0, 0])
+    assert refused.rejections.counts == {(keys.state, "step out of sequence"): 1}
+    assert [a["actions"] for a in answers] == [a["actions"] for a in expected]
+    counts = [[a.table.counts.tolist() for a in node.agents] for node in (refused, fresh)]
+    assert counts[0] == counts[1]
 
 
 def test_learning_cap_truncates_learning_episodes():

@@ -99,8 +99,12 @@ def test_only_learners_that_share_their_nodes_share_a_run():
     pairs = [("dooq", 10), ("dooq", 12), ("dql", 10), ("dql", 12)]
     assert [both.trial_of(n) for n in (10, 12, 13, 15)] == pairs
     assert both.trial_label(13) == "dql/10" and RunConfig(first_trial=10).trial_label(13) == "13"
-    for algorithm in ("dooq,maql", "dql,saql", "dooq,dooq"):
-        with pytest.raises(ConfigError, match="only dooq and dql share a run"):
+    for algorithm in ("dql,saql", "saql,dooq", "dooq,dooq"):
+        with pytest.raises(ConfigError, match="only dooq, dql, maql share a run"):
             RunConfig(algorithm=algorithm)
+    # with MAQL among them the nodes receive joint actions, of MAQL's trials only
+    mixed = RunConfig(algorithm="dooq,maql,dql", trials=2)
+    assert all(r.observes_joint for r in mixed.roles) and not any(r.observes_joint for r in both.roles)
+    assert mixed.observes_joint.tolist() == [False, False, True, True, False, False]
     with pytest.raises(ConfigError, match="algorithm must be one of"):
         RunConfig(algorithm="dooq,nope")
