@@ -19,7 +19,8 @@ EXPERIMENT_FLAGS = {
     "--algorithm": (
         "algorithm",
         str,
-        f"learner: {', '.join(ALGORITHMS)}; or {','.join(SHARE_NODES)}, both on the same trials in one run",
+        f"learner: {', '.join(ALGORITHMS)}; or several of {','.join(SHARE_NODES)} on the same trials "
+        "in one run",
     ),
     "--trials": ("trials", int, "independent trials"),
     "--episodes": ("episodes", int, "learning episodes per trial"),

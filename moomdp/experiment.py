@@ -1,9 +1,9 @@
 """``moomdp experiment``: the paper's comparison, every algorithm on the same states.
 
 The trials of each algorithm run in chunks, each chunk a ``moomdp run`` of its own
-(loopback or distributed) in ``DIR/<algorithm>/trials-<a>-<b>/``; DOO-Q's and DQL's,
-whose nodes differ only in κ, share their chunks (:func:`run_groups`, in
-``DIR/dooq+dql/``), so one tick serves both. Up to ``workers`` chunks run at
+(loopback or distributed) in ``DIR/<algorithm>/trials-<a>-<b>/``; DOO-Q's, DQL's and
+MAQL's, whose nodes are alike, share their chunks (:func:`run_groups`, in
+``DIR/dooq+dql+maql/``), so one tick serves all three. Up to ``workers`` chunks run at
 once so the trials spread over the cores (distributed, by default one at a time with a
 single-agent run beside it: :data:`PAIRED`), the longest first (:data:`LONGEST_FIRST`)
 so that the last ones to finish are short. A chunk whose results.csv is there with the

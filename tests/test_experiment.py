@@ -12,7 +12,7 @@ from moomdp.results import read_results
 
 ARGS = [
     "--algorithms",
-    "dooq,saql,dql",
+    "dooq,saql,dql,maql",
     "--trials",
     "3",
     "--chunk",
@@ -62,12 +62,12 @@ def test_a_distributed_experiment_runs_a_single_agent_run_beside_one_other():
     assert startable(todo, [dql], 2) == 0 and startable(todo, [dql, saql], 2) is None
 
 
-def test_dooq_and_dql_share_their_runs_at_the_place_of_the_first():
-    assert run_groups(["saql", "dql", "maql", "dooq"]) == [("saql",), ("dql", "dooq"), ("maql",)]
-    assert run_groups(["dooq", "maql"]) == [("dooq",), ("maql",)]
-    shared = RunConfig(algorithm="dooq,dql")
-    todo = [(RunConfig(algorithm="maql"), Path("m")), (shared, Path("s"))]
-    assert [str(where) for _, where in longest_first(todo)] == ["s", "m"]  # as long as DQL's
+def test_dooq_dql_and_maql_share_their_runs_at_the_place_of_the_first():
+    assert run_groups(["saql", "dql", "maql", "dooq"]) == [("saql",), ("dql", "maql", "dooq")]
+    assert run_groups(["maql", "saql"]) == [("maql",), ("saql",)]
+    shared = RunConfig(algorithm="maql,dql")
+    todo = [(RunConfig(algorithm="dooq"), Path("d")), (shared, Path("s"))]
+    assert [str(where) for _, where in longest_first(todo)] == ["s", "d"]  # as long as DQL's
 
 
 def test_a_chunk_gives_the_rows_of_those_trials_in_a_whole_run():
@@ -80,8 +80,8 @@ def test_experiment_runs_resumes_and_reports(tmp_path):
     done = moomdp("experiment", *ARGS, "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr
     rows = read_results(tmp_path / "results.csv")
-    assert sorted(p.name for p in tmp_path.glob("*/")) == ["dooq+dql", "saql"]  # one run for two
-    for alg in ("dooq", "saql", "dql"):
+    assert sorted(p.name for p in tmp_path.glob("*/")) == ["dooq+dql+maql", "saql"]  # one run for three
+    for alg in ("dooq", "saql", "dql", "maql"):
         alone = run_loopback(RunConfig(algorithm=alg, trials=3, episodes=20, eval_every=10)).rows
         assert [r for r in rows if r.algorithm == alg] == alone
     for name in ("figure2_discounted_return.png", "figure3_steps.png", "table2.md", "summary.md"):
@@ -90,9 +90,10 @@ def test_experiment_runs_resumes_and_reports(tmp_path):
     summary = (tmp_path / "summary.md").read_text()
     assert "| dooq | 20 |" in summary
     assert "## What was checked" in summary  # the original's map: its gaps are explained
-    assert json.loads((tmp_path / "dooq+dql" / "trials-0-1" / "usage.json").read_text())["peak_rss_mib"] > 10
+    usage = tmp_path / "dooq+dql+maql" / "trials-0-1" / "usage.json"
+    assert json.loads(usage.read_text())["peak_rss_mib"] > 10
     (tmp_path / "saql" / "trials-2-2" / "results.csv").unlink()  # as if interrupted there
-    stale = tmp_path / "dooq" / "trials-0-2"  # DOO-Q's own chunk, from before it shared DQL's
+    stale = tmp_path / "dooq" / "trials-0-2"  # DOO-Q's own chunk, from before it shared a run
     stale.mkdir(parents=True)
     (stale / "config.json").write_text(json.dumps(RunConfig(trials=3).to_dict()))
     (stale / "usage.json").write_text(json.dumps({"wall_seconds": 1e6, "peak_rss_mib": 1e6}))
