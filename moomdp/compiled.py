@@ -47,7 +47,7 @@ INT, VOID = Arg("i8"), None
 _column = array("u4", readonly=True)
 _ro_u1, _ro_grid = array("u1", readonly=True), array("u1", 2, readonly=True)
 _index, _keys, _owner, _free = array("i4"), array("i2", 2), array("i4"), array("i4")
-# a tick's entries (agent.Entries) as they come from a message, and the positions of an agent's
+# a tick's entries (agent.Entries) as they come from a message, and one agent's positions in them
 _entries = (_column, _column, _column, _ro_u1, array("f8", readonly=True), _ro_u1, _ro_grid, _ro_grid)
 _mine = array("i8", readonly=True)
 

@@ -153,7 +153,7 @@ class RunConfig:
         """The agent nodes this run needs, in agent order: the first algorithm's (those
         that share a run have the same nodes), receiving the joint action if any of
         the algorithms learns from it."""
-        joint = any(roles(a, self.spec)[0].observes_joint for a in self.algorithms)
+        joint = bool(self.observes_joint.any())
         nodes = roles(self.algorithms[0], self.spec)
         return tuple(dataclasses.replace(r, observes_joint=joint) for r in nodes)
 
