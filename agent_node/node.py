@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -126,26 +126,39 @@ class AgentNode(Participant):
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
             return
-        # every agent checks its entries before any learns: a bad tick changes nothing
-        fault = next(filter(None, (agent.check(entries, mine) for agent, mine in parts)), "")
+        actions, sizes = np.empty(n, np.uint8), np.empty(n, np.uint32)
+        if len(parts) == 1:  # check and learn in one call: each call has a fixed cost
+            ((agent, mine),) = parts
+            fault = self._timed(tick, agent, agent.observe, entries, mine, joint[0], actions, sizes)
+        else:
+            # every agent checks its entries before any learns: a bad tick changes nothing
+            fault = next(filter(None, (agent.check(entries, mine) for agent, mine in parts)), "")
+            if not fault:
+                for (agent, mine), u in zip(parts, joint):
+                    self._timed(tick, agent, agent.learn, entries, mine, u, actions, sizes)
         if fault:
             self.rejections.add(key, fault)
             return
-        actions, sizes = np.empty(n, np.uint8), np.empty(n, np.uint32)
-        for (agent, mine), u in zip(parts, joint):
-            rows, start = agent.table.capacity, time.monotonic()
-            agent.learn(entries, mine, u, actions, sizes)
-            if agent.table.capacity != rows:
-                took = time.monotonic() - start
-                self.log.log(
-                    logging.WARNING if took >= SLOW else logging.INFO,
-                    "its %s Q-tables grew to %d rows in tick %d, which took %.1f s",
-                    agent.algorithm, agent.table.capacity, tick, took,
-                )  # fmt: skip
         self.last_tick = tick
         reply = column_bytes(ACTION_COLUMNS, actions=actions, entries=sizes)
         self.last_reply = encode("action", self.keys.run_id, agent=self.ident, tick=tick, **reply)
         self.bus.publish(self.action_key, self.last_reply)
+
+    def _timed(
+        self, tick: int, agent: LearningAgent, learn: Callable[..., str | None], *args: Any
+    ) -> str | None:
+        """``learn(*args)``, one of ``agent``'s, saying when its Q-tables grew and how long
+        that took; returns its result."""
+        rows, start = agent.table.capacity, time.monotonic()
+        result = learn(*args)
+        if agent.table.capacity != rows:
+            took = time.monotonic() - start
+            self.log.log(
+                logging.WARNING if took >= SLOW else logging.INFO,
+                "its %s Q-tables grew to %d rows in tick %d, which took %.1f s",
+                agent.algorithm, agent.table.capacity, tick, took,
+            )  # fmt: skip
+        return result
 
     def _parts(self, trials: np.ndarray) -> list[tuple[LearningAgent, np.ndarray]]:
         """Each agent (one per algorithm) with the positions of its entries in the tick.

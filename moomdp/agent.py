@@ -2,13 +2,15 @@
 learner and the transitions it waits to learn from, per trial slot (trial number minus
 the first of the algorithm's trials on the wire).
 
-A tick's entries go through two compiled calls: :func:`check_entries`, which refuses a
+A tick's entries go through two compiled steps: :func:`check_entries`, which refuses a
 tick with an entry that is not the next one of a known trial before anything changes,
 then :func:`learn_entries`: per entry κ, the update of the last transition, and the
 next action, with each trial's own rows (:mod:`moomdp.qtable`) and generator
 (:mod:`moomdp.mt19937`), so a trial's numbers depend on nothing but its own
 observations. Both take the positions of the agent's entries in the tick, so a node
-whose run holds several algorithms hands each agent its own without copying them.
+whose run holds several algorithms hands each agent its own without copying them, and
+has every agent check before any learns. A node with one learner makes both steps one
+call, :func:`observe_entries`, as each call has a fixed cost.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from moomdp.codec import StateCodec
 from moomdp.compiled import kernel
 from moomdp.config import RunConfig
 from moomdp.goldmine import Goldmine
-from moomdp.protocol import NO_ACTION, RUNNING, TERMINAL
+from moomdp.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
 from moomdp.qtable import EMPTY, QTable, add, find
 from moomdp.seeding import generator
 
@@ -50,6 +52,7 @@ FAULTS = (
 )
 N_FAULTS = len(FAULTS)
 DOOQ_RULE, Q_RULE = 0, 1
+NO_JOINT = np.zeros((0, 0), np.uint8)  # the joint actions of a learner that takes none
 
 
 class Entries(NamedTuple):
@@ -149,31 +152,34 @@ class LearningAgent:
         and its trial's Q-table size at the same positions of ``actions`` and
         ``sizes``. ``joint`` is the (len(mine), miners) u_{k-1} of a MAQL learner."""
         self.table.reserve(len(mine))
-        t = self.table
         learn_entries(
-            *entries, mine, np.zeros((0, 0), np.uint8) if joint is None else joint,
-            self.first, self.track, self.mt, self.pos,
-            t.keys, t.owner, t.q, t.best, t.policy, t.index, t.counts, t.free, t.entries,
-            t.head, t.links, t.values, t.free_entries,
-            self.ints, self.floats, actions, sizes,
+            *entries, mine, NO_JOINT if joint is None else joint, self.first, self.track, self.mt, self.pos,
+            *self.table.arrays(), self.ints, self.floats, actions, sizes,
         )  # fmt: skip
 
     def observe(
-        self, entries: Entries, joint: np.ndarray | None = None
-    ) -> tuple[str, np.ndarray, np.ndarray]:
-        """:meth:`check`, then :meth:`learn`, with every entry this agent's.
+        self,
+        entries: Entries,
+        mine: np.ndarray,
+        joint: np.ndarray | None,
+        actions: np.ndarray,
+        sizes: np.ndarray,
+    ) -> str:
+        """:meth:`check`, then :meth:`learn` if it passed, in one compiled call: a node
+        with no other learner to check first saves a call per tick.
 
         Returns:
-            ("", actions, the entries' Q-table sizes), or (the fault, ...) with
-            nothing changed when an entry is not the next one of a known trial.
+            "", or the fault, with nothing changed, when an entry is not the next one of
+            a known trial.
         """
-        n = len(entries.trials)
-        every = np.arange(n)
-        actions, sizes = np.empty(n, np.uint8), np.empty(n, np.uint32)
-        fault = self.check(entries, every)
-        if not fault:
-            self.learn(entries, every, joint, actions, sizes)
-        return fault, actions, sizes
+        self.table.reserve(len(mine))
+        self.ticks += 1
+        fault = observe_entries(
+            *entries, mine, NO_JOINT if joint is None else joint,
+            self.first, self.ticks, self.released, self.track, self.mt, self.pos,
+            *self.table.arrays(), self.ints, self.floats, actions, sizes,
+        )  # fmt: skip
+        return FAULTS[fault % N_FAULTS]
 
     def key(self, objects: Mapping[str, Sequence[int]]) -> tuple[int, ...]:
         """κ(s, z) of one state in codes, as the codes its rows are stored under."""
@@ -274,6 +280,31 @@ def check_entries(
 
 
 @kernel
+def observe_entries(
+    trials, episode, step, evaluation, reward, done, miners, gold, mine, joint,
+    first, tick, released, track, mt, pos,
+    keys, owner, q, best, policy, index, counts, free, entries,
+    head, links, values, free_entries,
+    ints, floats, actions, sizes,
+):  # fmt: skip
+    """:func:`check_entries`, then :func:`learn_entries` if it passed; see
+    :meth:`LearningAgent.observe`."""
+    fault = check_entries(
+        trials, episode, step, evaluation, reward, done, miners, gold, mine,
+        first, tick, released, track, ints,
+    )  # fmt: skip
+    if fault == 0:
+        learn_entries(
+            trials, episode, step, evaluation, reward, done, miners, gold, mine, joint,
+            first, track, mt, pos,
+            keys, owner, q, best, policy, index, counts, free, entries,
+            head, links, values, free_entries,
+            ints, floats, actions, sizes,
+        )  # fmt: skip
+    return fault
+
+
+@kernel
 def learn_entries(
     trials, episode, step, evaluation, reward, done, miners, gold, mine, joint,
     first, track, mt, pos,
@@ -297,13 +328,25 @@ def learn_entries(
         track[s, EPISODE] = episode[i]
         track[s, STEP] = step[i]
         prev = track[s, PREV_ROW]
+        # the row of the state, which the agent acts in while the episode runs, is the
+        # s' of the update too: one probe of the index instead of two. A row just added
+        # bootstraps as 0, like a state never seen.
+        row = EMPTY
+        if done[i] == RUNNING:
+            row = (
+                add(index, keys, owner, counts, free, s, key)
+                if learning
+                else find(index, keys, owner, s, key)
+            )
         if prev != EMPTY and learning:
             action = track[s, PREV_ACTION]
             if radix:
                 action = 0
                 for o in range(joint.shape[1]):
                     action = action * radix + joint[j, o]
-            following = EMPTY if done[i] == TERMINAL else find(index, keys, owner, s, key)
+            following = row
+            if done[i] == TRUNCATED:
+                following = find(index, keys, owner, s, key)
             if rule == DOOQ_RULE:
                 target = reward[i]
                 if following != EMPTY:
@@ -325,11 +368,6 @@ def learn_entries(
         if done[i] != RUNNING:
             actions[i] = NO_ACTION
         else:
-            row = (
-                add(index, keys, owner, counts, free, s, key)
-                if learning
-                else find(index, keys, owner, s, key)
-            )
             if rule == DOOQ_RULE:
                 action = dooq.act(policy, row, learning, epsilon, n_moves, mt, pos, s)
             elif sparse:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 from collections.abc import Callable
+from operator import attrgetter, itemgetter
 from pathlib import Path
 from types import ModuleType
 from typing import Any, NamedTuple
@@ -51,15 +52,19 @@ _index, _keys, _owner, _free = array("i4"), array("i2", 2), array("i4"), array("
 _entries = (_column, _column, _column, _ro_u1, array("f8", readonly=True), _ro_u1, _ro_grid, _ro_grid)
 _mine = array("i8", readonly=True)
 
+_track, _generators = array("i8", 2), (array("u4", 2), array("i8"))  # agent.track; mt19937.streams
+# QTable.arrays(), then the agent's ints and floats, and the actions and sizes it writes
+_learner = (
+    _keys, _owner, array("f8", 2), array("f8"), array("i2"), _index, array("i8"), _free,
+    array("i8"), array("i4"), array("i4", 2), array("f8"), array("i4"),
+    array("i8"), array("f8"), array("u1"), array("u4"),
+)
+
 EXPORTS: dict[str, tuple[Arg | None, tuple[Arg, ...]]] = {
-    "agent.check_entries": (INT, (
-        *_entries, _mine, INT, INT, array("b1"), array("i8", 2), array("i8"),
-    )),
-    "agent.learn_entries": (VOID, (
-        *_entries, _mine, _ro_grid, INT, array("i8", 2), array("u4", 2), array("i8"),
-        _keys, _owner, array("f8", 2), array("f8"), array("i2"), _index, array("i8"), _free,
-        array("i8"), array("i4"), array("i4", 2), array("f8"), array("i4"), array("i8"), array("f8"),
-        array("u1"), array("u4"),
+    "agent.check_entries": (INT, (*_entries, _mine, INT, INT, array("b1"), _track, array("i8"))),
+    "agent.learn_entries": (VOID, (*_entries, _mine, _ro_grid, INT, _track, *_generators, *_learner)),
+    "agent.observe_entries": (INT, (
+        *_entries, _mine, _ro_grid, INT, INT, array("b1"), _track, *_generators, *_learner,
     )),
     "qtable.rehash": (INT, (_index, _keys, _owner, INT)),
     "qtable.free_chains": (VOID, (array("i4"), array("i4", 2), array("i8"), array("i4"), array("i8"))),
@@ -135,27 +140,44 @@ def _checked(compiled: Callable, name: str) -> Callable:
     """``compiled`` behind a check of its arguments against ``EXPORTS[name]``: an
     ahead-of-time kernel reads whatever memory it is given as the types it expects."""
     args = EXPORTS[name][1]
-    expected = [(np.dtype(a.dtype), a.ndim) if a.ndim else None for a in args]
+    scalars = [i for i, a in enumerate(args) if not a.ndim]
+    arrays = [i for i, a in enumerate(args) if a.ndim]
+    # compared in one C-level pass per call: a Python loop over 30-odd arguments cost
+    # more than the call of a kernel with no entries to work on
+    layout = attrgetter("dtype", "ndim", "flags.c_contiguous")
+    expected = [(np.dtype(args[i].dtype), args[i].ndim, True) for i in arrays]
+    pick = itemgetter(*arrays) if len(arrays) > 1 else lambda values: (values[arrays[0]],)
 
     def call(*values: Any) -> Any:
-        if len(values) != len(args):
-            raise TypeError(f"{name} takes {len(args)} arguments, not {len(values)}")
-        for i, (value, want) in enumerate(zip(values, expected)):
-            if want is None:
-                ok = isinstance(value, int | np.integer)
-            else:
-                ok = (
-                    isinstance(value, np.ndarray)
-                    and value.dtype == want[0]
-                    and value.ndim == want[1]
-                    and value.flags.c_contiguous
-                )
-            if not ok:
-                raise TypeError(f"{name}: argument {i} is not {_describe(args[i])}")
+        try:
+            ok = len(values) == len(args) and list(map(layout, pick(values))) == expected
+        except AttributeError:  # not an array where one is expected
+            ok = False
+        if not ok or not all(isinstance(values[i], int | np.integer) for i in scalars):
+            raise TypeError(f"{name}: {_mismatch(values, args)}")
         return compiled(*values)
 
     call.__name__ = call.__qualname__ = name
     return call
+
+
+def _mismatch(values: tuple, args: tuple[Arg, ...]) -> str:
+    """What is wrong with ``values`` as the arguments ``args``."""
+    if len(values) != len(args):
+        return f"takes {len(args)} arguments, not {len(values)}"
+    for i, (value, arg) in enumerate(zip(values, args)):
+        if arg.ndim:
+            ok = (
+                isinstance(value, np.ndarray)
+                and value.dtype == arg.dtype
+                and value.ndim == arg.ndim
+                and value.flags.c_contiguous
+            )
+        else:
+            ok = isinstance(value, int | np.integer)
+        if not ok:
+            return f"argument {i} is not {_describe(arg)}"
+    return "bad arguments"
 
 
 def _describe(arg: Arg) -> str:

@@ -74,7 +74,7 @@ class QTable:
         with the rows' or it would be over half full. Rebuilding the index of DQL's
         tables takes seconds, and growing the rows by half leaves its size unchanged in
         about two growths of five."""
-        rows, free, cells, used, freed = (int(c) for c in self.counts)
+        rows, free, cells, used, freed = self.counts.tolist()
         if self.sparse:
             need = used + max(0, (n if entries is None else entries) - freed)
             if need > len(self.values):
@@ -94,6 +94,13 @@ class QTable:
             return
         self.index = np.full(size, EMPTY, np.int32)
         self.counts[CELLS] = rehash(self.index, self.keys, self.owner, rows)
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """The arrays the compiled rules take, in the order they take them."""
+        return (
+            self.keys, self.owner, self.q, self.best, self.policy, self.index, self.counts, self.free,
+            self.entries, self.head, self.links, self.values, self.free_entries,
+        )  # fmt: skip
 
     def rows_of(self, slot: int) -> np.ndarray:
         """The rows a slot owns, in row order."""

@@ -29,6 +29,8 @@ def observe(agent, episode, step, evaluation, reward, done, codes, joint=None, t
         u4(trial), u4(episode), u4(step), u1(evaluation), np.array([reward]), u1(done),
         np.array([codes["miner"]], np.uint8), np.array([codes["gold"]], np.uint8),
     )  # fmt: skip
-    fault, actions, _ = agent.observe(entries, None if joint is None else np.array([joint], np.uint8))
+    actions, sizes = np.empty(1, np.uint8), np.empty(1, np.uint32)
+    joint = None if joint is None else np.array([joint], np.uint8)
+    fault = agent.observe(entries, np.arange(1), joint, actions, sizes)
     assert fault == "", fault
     return int(actions[0])

@@ -80,6 +80,8 @@ def test_a_kernel_with_arguments_of_other_types_is_refused_not_run():
         find(index, keys, owner, 0, np.array([3, 4], np.int64))
     with pytest.raises(TypeError, match="argument 1 is not a C-contiguous 2-D int16 array"):
         find(index, keys.T, owner, 0, np.array([3, 4], np.int32))
+    with pytest.raises(TypeError, match="argument 2 is not a C-contiguous 1-D int32 array"):
+        find(index, keys, 0, 0, np.array([3, 4], np.int32))
     with pytest.raises(TypeError, match="argument 3 is not an integer"):
         find(index, keys, owner, 0.0, np.array([3, 4], np.int32))
     with pytest.raises(TypeError, match="takes 5 arguments, not 4"):
