@@ -9,7 +9,7 @@ from moomdp import dooq
 from moomdp.agent import LearningAgent
 from moomdp.config import RunConfig
 from moomdp.goldmine import Goldmine
-from moomdp.protocol import RUNNING, TERMINAL
+from moomdp.protocol import RUNNING, TERMINAL, TRUNCATED
 
 S1, S2, S3 = 0, 1, 2
 GAMMA = 0.9
@@ -39,6 +39,36 @@ def test_eq1_eq2_hand_computed_sequence():
     update(S1, 1, 0.0, None)  # optimistic: a lower target never lowers Q
     assert q[S1, 1] == 190.0
     assert best.tolist() == [190.0, 100.0, 0.0] and entries == 4
+
+
+def test_the_agent_bootstraps_from_the_state_it_reaches_unless_the_episode_ended_there():
+    """Through the agent's compiled path: an s' never seen counts 0, a seen one its max,
+    a terminal one nothing, and a truncated one its max (the episode was cut, not over)."""
+    config = RunConfig()
+    codec = LearningAgent.codec(config)
+    agent = LearningAgent(config, "miner-0")
+    states = [codec.code({"miner": [(0, c), (1, 1), (2, 2)], "gold": [(4, 4)] * 6}) for c in range(3)]
+    q = {}  # Eq. 1 by hand: (state, action) -> value
+    last = None  # the (state, action) the next entry's reward pays
+
+    def step(episode, k, reward, done, state):
+        nonlocal last
+        action = observe(agent, episode, k, False, reward, done, states[state])
+        if k > 0:
+            seen = [v for (s, _), v in q.items() if s == state and done != TERMINAL]
+            q[last] = max(q.get(last, 0.0), reward + config.gamma * max(seen) if seen else reward)
+        last = (state, action)
+        return last
+
+    step(0, 0, 0.0, RUNNING, 0)
+    step(0, 1, 10.0, RUNNING, 1)  # state 1 never seen: 10
+    cut = step(0, 2, 0.0, RUNNING, 2)
+    step(0, 3, 1.0, TRUNCATED, 0)  # cut short in state 0, seen: 1 + 0.9 * 10
+    over = step(1, 0, 0.0, RUNNING, 1)
+    step(1, 1, 5.0, TERMINAL, 0)  # over in state 0: 5
+    for (state, action), value in q.items():
+        assert agent.value(0, agent.key(states[state]), action) == value, (state, action)
+    assert (q[cut], q[over]) == (1.0 + 0.9 * 10.0, 5.0)
 
 
 def test_greedy_uses_the_policy_else_the_seeded_tie_break():
