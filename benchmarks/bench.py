@@ -240,12 +240,14 @@ def interpreter_speed() -> float:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="short runs everywhere")
-    p.add_argument("--png", type=Path, default=Path("benchmarks/scaling.png"))
+    p.add_argument("--png", type=Path, default=Path(__file__).resolve().parent / "scaling.png")
     p.add_argument("--pong", nargs=2, metavar=("ENDPOINT", "ID"), help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.pong:
         pong(*args.pong)
         return
+    if not args.png.parent.is_dir():  # before the runs, not after ten minutes of them
+        p.error(f"--png: no directory {args.png.parent}")
     quick = args.quick
 
     print(f"0. this machine runs sum(range(1000)) in {interpreter_speed() * 1e6:.1f} us (CPython)")
@@ -259,6 +261,7 @@ def main() -> None:
         1: RunConfig(trials=1, episodes=30 if quick else 100),
         70: RunConfig(trials=70, episodes=5 if quick else 20),
     }
+    loopback(RunConfig(trials=1, episodes=2))  # loads the kernels, which the first round would pay for
     # per K, one (loopback, distributed) pair of rates per round
     rates = {
         k: [
