@@ -80,13 +80,13 @@ def _add_bus(p: argparse.ArgumentParser, run_id: bool = True) -> None:
     _add_spin(p)
 
 
-def _add_spin(p: argparse.ArgumentParser) -> None:
+def _add_spin(p: argparse.ArgumentParser, default: str = "2; orchestrator and watch: 0") -> None:
     p.add_argument(
         "--spin-ms",
         type=float,
         metavar="MS",
         help="while messages flow, poll this long for the next one before sleeping: faster "
-        "lockstep steps for some CPU; 0 sleeps at once (default: 2; orchestrator and watch: 0)",
+        f"lockstep steps for some CPU; 0 sleeps at once (default: {default})",
     )
 
 
@@ -127,7 +127,7 @@ def parser() -> argparse.ArgumentParser:
         help="runs at once, for the cores (default: 2 with --loopback; else 1, and a SAQL run beside it)",
     )
     _add_timeout(exp, 60.0)
-    _add_spin(exp)
+    _add_spin(exp, "0 when runs go side by side, as by default; else 2")
     exp.set_defaults(trials=70, episodes=5000, time_limit=5000.0, out=Path("moomdp-experiment"))
 
     router = sub.add_parser("router", help="a Zenoh router for the components to meet at")
@@ -266,7 +266,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
 
 
 def _cmd_experiment(args: argparse.Namespace) -> None:
-    from moomdp.experiment import LOOPBACK_WORKERS, PAIRED, chunk_sizes, run_experiment
+    from moomdp.experiment import LOOPBACK_WORKERS, PAIRED, chunk_sizes, run_experiment, spin_flags
 
     base = config_from_args(args)
     algorithms = [a for a in args.algorithms.split(",") if a]
@@ -277,7 +277,8 @@ def _cmd_experiment(args: argparse.Namespace) -> None:
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers must be at least 1")
     workers = args.workers or (LOOPBACK_WORKERS if args.loopback else PAIRED)
-    flags = ["--timeout", str(args.timeout), *_spin_flags(args)]
+    _spin(args)  # refuses a negative one
+    flags = ["--timeout", str(args.timeout), *spin_flags(args.spin_ms, args.loopback, workers)]
     run_experiment(base, algorithms, args.out, args.loopback, chunk, workers, flags)
     reports = "results.csv, figure2_discounted_return.png, figure3_steps.png, table2.md, summary.md"
     print(f"wrote {reports} in {args.out}/")

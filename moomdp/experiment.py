@@ -47,6 +47,11 @@ agent). Two runs of three agents at once gain nothing on two cores (two DQL runs
 at half speed each), but a SAQL run, three processes and one of them an agent, fits
 beside one: beside DQL's run it saved 7-9% of the pair's time, beside DOO-Q's and DQL's
 shared run 0-14% (README, Performance)."""
+SIDE_BY_SIDE_SPIN_MS = 0.0
+"""``--spin-ms`` of a distributed experiment's runs when more than one can run at once
+(:data:`PAIRED` included), unless given: a process that polls for its next message
+holds a core the run beside it could use. Sleeping between messages instead, the
+paper's experiment took 34.5 min against 46.5 (docs/performance.md, session 16)."""
 
 CHECKED = """## What was checked
 
@@ -85,6 +90,14 @@ walls. The same 70 trials with `--preset bracis2016` reach 139.2 ± 21.4 at epis
 from the paper's preset is -20.5 ± 16.7 (95% CI; t = -2.45), and -21.9 ± 18.3 at
 episode 1700.
 """
+
+
+def spin_flags(spin_ms: float | None, loopback: bool, workers: int) -> list[str]:
+    """The ``--spin-ms`` flag for every run: ``spin_ms`` if given, else
+    :data:`SIDE_BY_SIDE_SPIN_MS` for distributed runs that may go side by side."""
+    if spin_ms is None and not loopback and workers != 1:
+        spin_ms = SIDE_BY_SIDE_SPIN_MS
+    return [] if spin_ms is None else ["--spin-ms", f"{spin_ms:g}"]
 
 
 def run_groups(algorithms: Sequence[str]) -> list[tuple[str, ...]]:

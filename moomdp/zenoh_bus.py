@@ -111,7 +111,10 @@ class ZenohBus(Bus):
     :meth:`dispatch` reads directly: no thread hop and no lock handed over per sample
     (a fan-out to three processes and back through a router went from about 460 to
     395 µs). Nothing wakes the dispatching thread for them, so it naps ``NAP`` at a
-    time while it waits.
+    time while it waits. A bus that does not poll (``spin`` 0) therefore takes its
+    streams' samples through the callback too, which wakes it at once: it sleeps
+    between samples instead of polling, the better choice when two runs share the
+    cores (docs/performance.md).
     """
 
     def __init__(self, config: zenoh.Config, spin: float = SPIN) -> None:
@@ -147,7 +150,7 @@ class ZenohBus(Bus):
         pub.put(payload)
 
     def subscribe(self, key_expr: str, handler: Handler, stream: bool = False) -> None:
-        if stream:
+        if stream and self.spin > 0:
             channel = zenoh.handlers.FifoChannel(MAX_QUEUED)
             sub = self._session.declare_subscriber(key_expr, channel)
             self._declared.append(sub)

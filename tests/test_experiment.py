@@ -6,7 +6,7 @@ from pathlib import Path
 from conftest import moomdp
 
 from moomdp.config import RunConfig
-from moomdp.experiment import PAIRED, chunk_sizes, chunks, longest_first, run_groups, startable
+from moomdp.experiment import PAIRED, chunk_sizes, chunks, longest_first, run_groups, spin_flags, startable
 from moomdp.launch import run_loopback
 from moomdp.results import read_results
 
@@ -60,6 +60,14 @@ def test_a_distributed_experiment_runs_a_single_agent_run_beside_one_other():
     assert startable(todo[:3], [saql], PAIRED) == 0
     assert startable(todo, [dql, saql], PAIRED) is None
     assert startable(todo, [dql], 2) == 0 and startable(todo, [dql, saql], 2) is None
+
+
+def test_distributed_runs_side_by_side_sleep_between_messages_unless_told_otherwise():
+    assert spin_flags(None, loopback=False, workers=PAIRED) == ["--spin-ms", "0"]
+    assert spin_flags(None, loopback=False, workers=2) == ["--spin-ms", "0"]
+    assert spin_flags(None, loopback=False, workers=1) == []  # alone: the components' default
+    assert spin_flags(None, loopback=True, workers=2) == []
+    assert spin_flags(0.5, loopback=False, workers=PAIRED) == ["--spin-ms", "0.5"]
 
 
 def test_dooq_dql_and_maql_share_their_runs_at_the_place_of_the_first():

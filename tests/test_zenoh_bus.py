@@ -1,8 +1,12 @@
-"""The parts of the Zenoh bus that need no Zenoh session."""
+"""The Zenoh bus: its inbox, and how it reads streams."""
 
 import threading
+import time
 
-from moomdp.zenoh_bus import Inbox
+import pytest
+
+from moomdp.launch import free_port
+from moomdp.zenoh_bus import Inbox, ZenohBus, zenoh_config
 
 
 def test_a_wait_with_a_timeout_returns_without_a_delivery():
@@ -27,3 +31,37 @@ def test_a_wait_with_a_timeout_returns_without_a_delivery():
             break
     done.set()
     assert not rescued and inbox.take() is None
+
+
+@pytest.mark.parametrize("spin", [0.0, 0.002])
+def test_streams_and_other_subscriptions_deliver_every_sample_whether_the_bus_polls_or_not(spin):
+    """A polling bus reads a stream's samples from their channel; one that sleeps
+    between messages (spin 0) takes them through the callback, which wakes it."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    receiver = ZenohBus(zenoh_config("router", listen=[endpoint]), spin)
+    sender = ZenohBus(zenoh_config("client", connect=[endpoint]), spin)
+    try:
+        got = []
+        receiver.subscribe("t/stream", lambda key, payload: got.append((key, payload)), stream=True)
+        receiver.subscribe("t/plain", lambda key, payload: got.append((key, payload)))
+        # a stream in a channel that a sleeping bus would look at only between naps
+        assert bool(receiver._streams) == (spin > 0)
+        deadline = time.monotonic() + 10
+        while {"t/stream", "t/plain"} - {key for key, _ in got}:  # until both reach the sender
+            assert time.monotonic() < deadline, f"the probes never arrived: {got}"
+            sender.publish("t/stream", b"probe")
+            sender.publish("t/plain", b"probe")
+            receiver.dispatch(0.1)
+        while receiver.dispatch(0.2):  # the probes still on their way
+            pass
+        got.clear()
+        for i in range(50):
+            sender.publish("t/stream", b"%d" % i)
+            sender.publish("t/plain", b"%d" % i)
+        while len(got) < 100 and receiver.dispatch(5.0):
+            pass
+        assert sorted(got) == sorted((key, b"%d" % i) for key in ("t/stream", "t/plain") for i in range(50))
+        assert [p for key, p in got if key == "t/stream"] == [b"%d" % i for i in range(50)]
+    finally:
+        sender.close()
+        receiver.close()
