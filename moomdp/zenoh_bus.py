@@ -23,9 +23,10 @@ NAP = 0.0005
 before it looks at its streams again: how late a stream sample can be seen after a
 quiet spell."""
 MAX_QUEUED = 100_000
-"""Samples waiting for dispatch before new ones are dropped (a stream's sender is held
-back instead). Lockstep traffic keeps a handful in flight, so only a flood gets here;
-it then costs dropped samples (counted in ``dropped``), never unbounded memory."""
+"""Samples waiting for dispatch before new ones are dropped (a polling bus's stream holds
+its sender back instead). Lockstep traffic keeps a handful in flight, so only a flood
+gets here; it then costs dropped samples (counted in ``dropped``; a lost step message
+is sent again), never unbounded memory."""
 
 
 class Inbox:
