@@ -194,9 +194,11 @@ def _spin(args: argparse.Namespace) -> float | None:
     return None if args.spin_ms is None else args.spin_ms / 1000
 
 
-def _spin_flags(args: argparse.Namespace) -> list[str]:
-    """``--spin-ms`` as given, for the processes a command starts."""
-    return [] if _spin(args) is None else ["--spin-ms", str(args.spin_ms)]
+def _spin_flags(args: argparse.Namespace, default_ms: float | None = None) -> list[str]:
+    """``--spin-ms`` as given, else ``default_ms`` if any, for the processes a command
+    starts."""
+    ms = default_ms if _spin(args) is None else args.spin_ms
+    return [] if ms is None else ["--spin-ms", f"{ms:g}"]
 
 
 def _open_bus(args: argparse.Namespace, mode: str = "client", lockstep: bool = True):
@@ -266,7 +268,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
 
 
 def _cmd_experiment(args: argparse.Namespace) -> None:
-    from moomdp.experiment import LOOPBACK_WORKERS, PAIRED, chunk_sizes, run_experiment, spin_flags
+    from moomdp.experiment import LOOPBACK_WORKERS, PAIRED, chunk_sizes, default_spin_ms, run_experiment
 
     base = config_from_args(args)
     algorithms = [a for a in args.algorithms.split(",") if a]
@@ -277,8 +279,7 @@ def _cmd_experiment(args: argparse.Namespace) -> None:
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers must be at least 1")
     workers = args.workers or (LOOPBACK_WORKERS if args.loopback else PAIRED)
-    _spin(args)  # refuses a negative one
-    flags = ["--timeout", str(args.timeout), *spin_flags(args.spin_ms, args.loopback, workers)]
+    flags = ["--timeout", str(args.timeout), *_spin_flags(args, default_spin_ms(args.loopback, workers))]
     run_experiment(base, algorithms, args.out, args.loopback, chunk, workers, flags)
     reports = "results.csv, figure2_discounted_return.png, figure3_steps.png, table2.md, summary.md"
     print(f"wrote {reports} in {args.out}/")

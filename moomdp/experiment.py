@@ -51,7 +51,7 @@ SIDE_BY_SIDE_SPIN_MS = 0.0
 """``--spin-ms`` of a distributed experiment's runs when more than one can run at once
 (:data:`PAIRED` included), unless given: a process that polls for its next message
 holds a core the run beside it could use. Sleeping between messages instead, the
-paper's experiment took 34.5 min against 46.5 (docs/performance.md, session 16)."""
+paper's experiment took 34.5 and 36.1 min against 46.5 (docs/performance.md, session 16)."""
 
 CHECKED = """## What was checked
 
@@ -92,12 +92,10 @@ episode 1700.
 """
 
 
-def spin_flags(spin_ms: float | None, loopback: bool, workers: int) -> list[str]:
-    """The ``--spin-ms`` flag for every run: ``spin_ms`` if given, else
-    :data:`SIDE_BY_SIDE_SPIN_MS` for distributed runs that may go side by side."""
-    if spin_ms is None and not loopback and workers != 1:
-        spin_ms = SIDE_BY_SIDE_SPIN_MS
-    return [] if spin_ms is None else ["--spin-ms", f"{spin_ms:g}"]
+def default_spin_ms(loopback: bool, workers: int) -> float | None:
+    """``--spin-ms`` of the runs when none is given: :data:`SIDE_BY_SIDE_SPIN_MS` for
+    distributed runs that may go side by side, else None (the components' own)."""
+    return SIDE_BY_SIDE_SPIN_MS if not loopback and workers != 1 else None
 
 
 def run_groups(algorithms: Sequence[str]) -> list[tuple[str, ...]]:

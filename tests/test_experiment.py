@@ -1,12 +1,22 @@
 """moomdp experiment: chunks, resumption, merged results and reports."""
 
+import argparse
 import json
 from pathlib import Path
 
 from conftest import moomdp
 
+from moomdp.cli import _spin_flags
 from moomdp.config import RunConfig
-from moomdp.experiment import PAIRED, chunk_sizes, chunks, longest_first, run_groups, spin_flags, startable
+from moomdp.experiment import (
+    PAIRED,
+    chunk_sizes,
+    chunks,
+    default_spin_ms,
+    longest_first,
+    run_groups,
+    startable,
+)
 from moomdp.launch import run_loopback
 from moomdp.results import read_results
 
@@ -63,11 +73,13 @@ def test_a_distributed_experiment_runs_a_single_agent_run_beside_one_other():
 
 
 def test_distributed_runs_side_by_side_sleep_between_messages_unless_told_otherwise():
-    assert spin_flags(None, loopback=False, workers=PAIRED) == ["--spin-ms", "0"]
-    assert spin_flags(None, loopback=False, workers=2) == ["--spin-ms", "0"]
-    assert spin_flags(None, loopback=False, workers=1) == []  # alone: the components' default
-    assert spin_flags(None, loopback=True, workers=2) == []
-    assert spin_flags(0.5, loopback=False, workers=PAIRED) == ["--spin-ms", "0.5"]
+    assert default_spin_ms(loopback=False, workers=PAIRED) == 0
+    assert default_spin_ms(loopback=False, workers=2) == 0
+    assert default_spin_ms(loopback=False, workers=1) is None  # alone: the components' default
+    assert default_spin_ms(loopback=True, workers=2) is None
+    assert _spin_flags(argparse.Namespace(spin_ms=None), 0.0) == ["--spin-ms", "0"]
+    assert _spin_flags(argparse.Namespace(spin_ms=0.5), 0.0) == ["--spin-ms", "0.5"]  # given wins
+    assert _spin_flags(argparse.Namespace(spin_ms=None)) == []
 
 
 def test_dooq_dql_and_maql_share_their_runs_at_the_place_of_the_first():
