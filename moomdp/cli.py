@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from moomdp.algorithms import ALGORITHMS, SHARE_NODES
-from moomdp.config import ConfigError, RunConfig
+from moomdp.config import RUN_ID, ConfigError, RunConfig
 from moomdp.goldmine import PRESETS
 
 EXPERIMENT_FLAGS = {
@@ -199,6 +199,36 @@ def _spin_flags(args: argparse.Namespace, default_ms: float | None = None) -> li
     starts."""
     ms = default_ms if _spin(args) is None else args.spin_ms
     return [] if ms is None else ["--spin-ms", f"{ms:g}"]
+
+
+def _check_flags(args: argparse.Namespace) -> None:
+    """What argparse cannot check, before any work starts.
+
+    Raises:
+        ConfigError: a flag's value cannot work.
+    """
+    if hasattr(args, "trials") and not getattr(args, "resume", None):
+        config_from_args(args)  # the run's own checks, before --out is made
+    if getattr(args, "timeout", 1) <= 0:
+        raise ConfigError(f"--timeout must be above 0, not {args.timeout:g}")
+    if getattr(args, "spin_ms", None) is not None:
+        _spin(args)
+    if getattr(args, "agent", None) is not None and not RUN_ID.match(args.agent):
+        raise ConfigError(f"agent id {args.agent!r} must be 1-64 of A-Z a-z 0-9 _ -")
+    out = getattr(args, "out", None)
+    if out is not None and not getattr(args, "resume", None):
+        if out.exists() and not out.is_dir():
+            raise ConfigError(f"--out {out} is a file, not a directory")
+        out.mkdir(parents=True, exist_ok=True)  # now, not after the run: a bad path loses nothing
+    if args.command == "plot":
+        from matplotlib.figure import Figure
+
+        formats = Figure().canvas.get_supported_filetypes()
+        if args.output.suffix.lstrip(".").lower() not in formats:
+            raise ConfigError(
+                f"cannot write {args.output}: the file name must end in one of "
+                f"{', '.join('.' + f for f in sorted(formats))}"
+            )
 
 
 def _open_bus(args: argparse.Namespace, mode: str = "client", lockstep: bool = True):
@@ -408,6 +438,7 @@ def main(argv: list[str] | None = None) -> int:
         level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s"
     )
     try:
+        _check_flags(args)
         COMMANDS[args.command](args)
     except (ConfigError, RunError, BusError, CheckpointError, OSError) as exc:
         print(f"moomdp {args.command}: error: {exc}", file=sys.stderr)

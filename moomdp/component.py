@@ -90,10 +90,12 @@ class Participant(Component):
         self.config: RunConfig | None = None
         self.trials: dict[int, Any] = {}  # per-trial state, each with snapshot() / restore()
         self.released: set[int] = set()  # finished trials, never to come back
+        self.checkpoint = -1  # the last checkpoint written or rolled back to
         self._born = time.monotonic()
         bus.subscribe(self.keys.config, self._on_config)
         bus.subscribe(self.keys.control, self._on_control)
-        bus.watch_tokens(self.keys.alive("orchestrator", "*"), self._on_orchestrator)
+        # the orchestrator's own token only: another under alive/orchestrator/ is not it leaving
+        bus.watch_tokens(self.keys.alive("orchestrator", "orchestrator"), self._on_orchestrator)
         self.token = claim(bus, self.keys.alive(self.role, self.ident), self.ident, run_id)
 
     def configure(self, config: RunConfig) -> None:
@@ -128,10 +130,17 @@ class Participant(Component):
 
     def _checkpoint(self, msg: dict) -> None:
         number = field(msg, "checkpoint", int)
+        if not self.checkpoint <= number <= self.checkpoint + 1:
+            # the orchestrator numbers them one by one: any other number is not its, and
+            # must not make this component delete the parts of committed checkpoints
+            raise ProtocolError("a checkpoint that does not follow the last one")
         sha = write_part(self.state_dir / f"part-{number:06d}.pkl", self.snapshot())
+        self.checkpoint = number
         self._ack("checkpoint", number, sha=sha)
-        for old in self.state_dir.glob("part-*.pkl"):  # the last two checkpoints suffice
-            if int(old.stem.split("-")[1]) < number - 1:
+        for old in self.state_dir.glob("part-*.pkl"):
+            # the orchestrator keeps the newest two committed checkpoints, and this one
+            # may not be committed yet
+            if int(old.stem.split("-")[1]) < number - 2:
                 old.unlink(missing_ok=True)
 
     def _restore(self, msg: dict) -> None:
@@ -145,6 +154,7 @@ class Participant(Component):
             self.log.error("%s", exc)
             self._ack("restore", number, error=str(exc))
             return
+        self.checkpoint = number
         self.log.warning("rolled back to checkpoint %d", number)
         self._ack("restore", number)
 
@@ -180,6 +190,10 @@ class Participant(Component):
             return
         if cmd == "stop":
             if self.stopped:
+                return
+            due = [t for t in self.config.trial_numbers if t not in self.released] if self.config else []
+            if due:  # the orchestrator stops a run once every trial is released
+                self.rejections.add(key, "a stop while trials are still due")
                 return
             # The router stays until the orchestrator, which leaves last, has gone: the
             # stop may still be on its way to the others through it.

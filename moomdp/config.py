@@ -15,6 +15,15 @@ from moomdp.goldmine import PRESETS, GoldmineSpec
 from moomdp.protocol import NO_ACTION
 
 RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+"""A run id, or a component's id: one chunk of a key expression, no wildcards."""
+MAX_TRIALS = 10_000
+"""Trials per algorithm: every agent holds a generator and a table per trial, so a size
+that cannot fit is refused here, before any component allocates for it."""
+MAX_EPISODES = 10**9
+"""Learning episodes per trial; with the evaluations, episode numbers fit the wire's 32 bits."""
+U32 = 2**32
+"""Trial, episode and step numbers, and step caps, travel as 32-bit unsigned integers."""
+MAX_SEED = 2**63 - 1
 
 
 class ConfigError(ValueError):
@@ -79,16 +88,20 @@ class RunConfig:
                 f"only {', '.join(SHARE_NODES)} share a run (their nodes are alike: one per miner)",
             ),
             (self.preset in PRESETS, f"preset must be one of {', '.join(PRESETS)}"),
-            (self.trials >= 1, "trials must be at least 1"),
+            (1 <= self.trials <= MAX_TRIALS, f"trials must be between 1 and {MAX_TRIALS:,}"),
             (self.first_trial >= 0, "first-trial must be non-negative"),
+            (
+                self.first_trial + self.trials * len(self.algorithms) <= U32,
+                f"first-trial plus the run's trials must stay below {U32:,} (32-bit trial numbers)",
+            ),
             (5 <= self.grid <= 64, "grid must be between 5 and 64"),
             (1 <= self.miners <= 64, "miners must be between 1 and 64"),
             (1 <= self.gold <= 1024, "gold must be between 1 and 1024"),
-            (self.episodes >= 1, "episodes must be at least 1"),
+            (1 <= self.episodes <= MAX_EPISODES, f"episodes must be between 1 and {MAX_EPISODES:,}"),
             (self.eval_every >= 1, "eval-every must be at least 1"),
-            (self.eval_cap >= 1, "eval-cap must be at least 1"),
-            (self.learn_cap >= 0, "learn-cap must be non-negative"),
-            (self.seed >= 0, "seed must be non-negative"),
+            (1 <= self.eval_cap < U32, f"eval-cap must be between 1 and {U32 - 1:,}"),
+            (0 <= self.learn_cap < U32, f"learn-cap must be between 0 and {U32 - 1:,}"),
+            (0 <= self.seed <= MAX_SEED, f"seed must be between 0 and {MAX_SEED} (2**63 - 1)"),
             (self.parallel_trials >= 0, "parallel-trials must be non-negative"),
             (self.time_limit >= 0, "time-limit must be non-negative"),
             (self.checkpoint_every >= 0, "checkpoint-every must be non-negative"),

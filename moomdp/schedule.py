@@ -3,6 +3,7 @@ every ``eval_every`` of them."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from moomdp.config import RunConfig
@@ -20,11 +21,29 @@ class Episode:
     """Step cap, 0 for none."""
 
 
-def trial_schedule(config: RunConfig) -> tuple[Episode, ...]:
-    """Every trial's episodes, in order; an episode's number is its index here."""
-    episodes = []
-    for n in range(1, config.episodes + 1):
-        episodes.append(Episode(False, n - 1, config.learn_cap))
-        if n % config.eval_every == 0:
-            episodes.append(Episode(True, n, config.eval_cap))
-    return tuple(episodes)
+class TrialSchedule(Sequence[Episode]):
+    """Every trial's episodes, in order; an episode's number is its index here.
+
+    Computed per index rather than stored: a run of a billion episodes starts at once.
+    """
+
+    def __init__(self, config: RunConfig) -> None:
+        self.episodes, self.every = config.episodes, config.eval_every
+        self.learn_cap, self.eval_cap = config.learn_cap, config.eval_cap
+        self.length = self.episodes + self.episodes // self.every
+
+    def __len__(self) -> int:
+        return self.length
+
+    def __getitem__(self, index: int) -> Episode:  # type: ignore[override]
+        if not 0 <= index < self.length:
+            raise IndexError(index)
+        block, place = divmod(index, self.every + 1)  # a block: every learning episodes, one evaluation
+        if place == self.every:
+            return Episode(True, (block + 1) * self.every, self.eval_cap)
+        return Episode(False, block * self.every + place, self.learn_cap)
+
+
+def trial_schedule(config: RunConfig) -> TrialSchedule:
+    """The episodes of each of ``config``'s trials."""
+    return TrialSchedule(config)

@@ -57,7 +57,8 @@ def watch(open_bus: Callable[[], Bus], run_id: str, trial: int, out=sys.stdout) 
             msg = decode(payload, "result", run_id)
         except ProtocolError:
             return
-        view["results"] += [e for e in msg.get("trials", ()) if isinstance(e, tuple) and e[:1] == (trial,)]
+        entries = msg.get("trials")
+        view["results"] += [e for e in entries if _result_row(e, trial)] if isinstance(entries, tuple) else []
         del view["results"][:-5]
 
     def on_control(key: str, payload: bytes) -> None:
@@ -85,6 +86,18 @@ def watch(open_bus: Callable[[], Bus], run_id: str, trial: int, out=sys.stdout) 
         pass
     finally:
         bus.close()
+
+
+def _result_row(entry: object, trial: int) -> bool:
+    """Whether ``entry`` is a result of ``trial`` as the env server sends them:
+    (trial, episode, steps, return, discounted return, Q-table entries)."""
+    return (
+        isinstance(entry, tuple)
+        and len(entry) == 6
+        and entry[0] == trial
+        and all(type(v) is int for v in entry[1:3])
+        and all(type(v) is float for v in entry[3:])
+    )
 
 
 def frame(view: dict, run_id: str, trial: int) -> list[str]:

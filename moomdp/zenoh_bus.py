@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import sys
+import tempfile
 import threading
 import time
 from collections import deque
@@ -102,6 +104,30 @@ def _json_list(items: Sequence[str]) -> str:
     return "[" + ",".join(f'"{e}"' for e in items) + "]"
 
 
+class _StderrHeld:
+    """Hold what is written to file descriptor 2 (where Rust's panics go) in a file
+    while the block runs, then pass it on, unless ``discard`` was set."""
+
+    def __init__(self) -> None:
+        self.discard = False
+
+    def __enter__(self) -> _StderrHeld:
+        sys.stderr.flush()
+        self._saved = os.dup(2)
+        self._held = tempfile.TemporaryFile()
+        os.dup2(self._held.fileno(), 2)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        os.dup2(self._saved, 2)
+        os.close(self._saved)
+        if not self.discard:
+            self._held.seek(0)
+            sys.stderr.flush()
+            os.write(2, self._held.read())
+        self._held.close()
+
+
 class ZenohBus(Bus):
     """A Zenoh session whose handlers run in :meth:`dispatch`, which polls for up to
     ``spin`` seconds after a busy dispatch before it sleeps.
@@ -120,18 +146,21 @@ class ZenohBus(Bus):
 
     def __init__(self, config: zenoh.Config, spin: float = SPIN) -> None:
         zenoh.init_log_from_env_or("error")
-        try:
-            self._session = zenoh.open(config)
-        except zenoh.ZError as exc:
-            raise BusError(f"cannot open a Zenoh session: {_first_line(exc)}") from None
-        except BaseException as exc:  # pyo3's PanicException derives from BaseException
-            if type(exc).__name__ != "PanicException":
-                raise
-            # e.g. a malformed ZENOH_RUNTIME, which Zenoh reads when it opens its first session
-            raise BusError(
-                f"cannot open a Zenoh session: Zenoh panicked ({_first_line(exc)[:100]}); "
-                "check the ZENOH_* environment variables"
-            ) from None
+        with _StderrHeld() as held:
+            try:
+                self._session = zenoh.open(config)
+            except zenoh.ZError as exc:
+                raise BusError(f"cannot open a Zenoh session: {_first_line(exc)}") from None
+            except BaseException as exc:  # pyo3's PanicException derives from BaseException
+                if type(exc).__name__ != "PanicException":
+                    raise
+                # e.g. a malformed ZENOH_RUNTIME, which Zenoh reads when it opens its first
+                # session; its panic message and backtrace on stderr say no more than this
+                held.discard = True
+                raise BusError(
+                    f"cannot open a Zenoh session: Zenoh panicked ({_first_line(exc)[:100]}); "
+                    "check the ZENOH_* environment variables"
+                ) from None
         self._inbox = Inbox()
         self._streams: list[tuple[zenoh.Subscriber, Handler]] = []
         self._publishers: dict[str, zenoh.Publisher] = {}

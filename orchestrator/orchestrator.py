@@ -143,6 +143,8 @@ class Orchestrator(Component):
             ident, rejected = field(msg, "id", str), field(msg, "rejected", dict)
             if ident not in self.expected or not all(type(n) is int for n in rejected.values()):
                 raise ProtocolError("bad report")
+            if not self.awaiting_reports or ident in self.reports:
+                raise ProtocolError("a report before the stop, or a second one")
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
             return
@@ -282,7 +284,12 @@ class Orchestrator(Component):
             self.acks[ident] = field(msg, "sha", str)
             if set(self.acks) == set(self.expected):
                 self._commit()
-        elif op == "restore" and self.phase == "restore" and number == self.checkpoints[-1][0]:
+        elif (
+            op == "restore"
+            and self.phase == "restore"
+            and self.checkpoints
+            and number == self.checkpoints[-1][0]
+        ):
             if "error" in msg:
                 self.log.warning(
                     "checkpoint %d is unusable (%s); trying the one before", number, msg["error"]

@@ -22,7 +22,7 @@ def test_unknown_flag():
 def test_out_of_range_value():
     done = moomdp("run", "--loopback", "--trials", "0")
     assert done.returncode == 1
-    assert one_line_error(done, done.stderr) == "moomdp run: error: trials must be at least 1"
+    assert one_line_error(done, done.stderr) == "moomdp run: error: trials must be between 1 and 10,000"
 
 
 def test_a_malformed_zenoh_environment_variable():
@@ -138,3 +138,73 @@ def test_a_second_process_with_a_live_agent_id_is_refused(router):
     )
     first.terminate()
     first.wait(10)
+
+
+def test_sizes_and_numbers_that_cannot_run_are_refused_before_any_work(tmp_path):
+    out = ["--out", str(tmp_path / "out")]
+    for flags, message in [
+        (["--seed", "99999999999999999999999"], "seed must be between 0 and 9223372036854775807 (2**63 - 1)"),
+        (["--trials", "1000000000"], "trials must be between 1 and 10,000"),
+        (["--episodes", "10000000000"], "episodes must be between 1 and 1,000,000,000"),
+        (
+            ["--first-trial", "4294967296"],
+            "first-trial plus the run's trials must stay below 4,294,967,296 (32-bit trial numbers)",
+        ),
+        (["--eval-cap", "4294967296"], "eval-cap must be between 1 and 4,294,967,295"),
+        (["--timeout", "0"], "--timeout must be above 0, not 0"),
+        (["--timeout", "-1"], "--timeout must be above 0, not -1"),
+        (["--spin-ms", "-1"], "--spin-ms must be at least 0, not -1"),
+    ]:
+        done = moomdp("run", "--loopback", *flags, *out)
+        assert done.returncode == 1, flags
+        assert one_line_error(done, done.stderr) == f"moomdp run: error: {message}"
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_agent_id_with_wildcards_is_refused():
+    done = moomdp("agent", "--agent", "*")
+    assert done.returncode == 1
+    assert (
+        one_line_error(done, done.stderr)
+        == "moomdp agent: error: agent id '*' must be 1-64 of A-Z a-z 0-9 _ -"
+    )
+
+
+def test_out_naming_a_file_is_refused_at_once(tmp_path):
+    (tmp_path / "taken").write_text("")
+    for command in (["run", "--loopback"], ["experiment", "--loopback"], ["orchestrator"]):
+        done = moomdp(*command, "--out", str(tmp_path / "taken"))
+        assert done.returncode == 1, command
+        assert one_line_error(done, done.stderr).endswith(
+            f"--out {tmp_path / 'taken'} is a file, not a directory"
+        )
+
+
+def test_a_billion_episodes_start_at_once(tmp_path):
+    """The schedule is computed per episode: the run starts, and its time limit stops it."""
+    done = moomdp(
+        "run", "--loopback", "--trials", "1", "--episodes", "1000000000", "--eval-every", "1",
+        "--eval-cap", "1", "--time-limit", "1", "--out", str(tmp_path),
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "trial 0 stopped at its time limit" in done.stderr
+
+
+def test_plot_to_an_unknown_image_format(tmp_path):
+    done = moomdp("plot", "results.csv", "-o", str(tmp_path / "p.xyz"))
+    assert done.returncode == 1
+    line = one_line_error(done, done.stderr)
+    assert line.startswith(
+        f"moomdp plot: error: cannot write {tmp_path / 'p.xyz'}: the file name must end in"
+    ), line
+    assert ".png" in line
+
+
+def test_a_garbled_zenoh_runtime_variable_prints_one_line_not_a_rust_panic():
+    env = {**os.environ, "ZENOH_RUNTIME": "garbage"}
+    done = moomdp(
+        "env-server", "--listen", f"tcp/127.0.0.1:{free_port()}", "--timeout", "5", timeout=30, env=env
+    )
+    assert done.returncode == 1
+    assert "check the ZENOH_* environment variables" in one_line_error(done, done.stderr)
+    assert "panicked at" not in done.stderr and "backtrace" not in done.stderr, done.stderr

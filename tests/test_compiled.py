@@ -96,10 +96,13 @@ def run_python(code: str) -> str:
 
 def test_a_build_older_than_the_sources_is_not_loaded():
     built_kernels()
-    assert run_python(
-        "from moomdp import compiled; print(repr(compiled.load_ahead_of_time()))"
-        "; import moomdp.agent, sys; print('numba' in sys.modules)"
-    ) == "''\nFalse"
+    assert (
+        run_python(
+            "from moomdp import compiled; print(repr(compiled.load_ahead_of_time()))"
+            "; import moomdp.agent, sys; print('numba' in sys.modules)"
+        )
+        == "''\nFalse"
+    )
     stale = run_python(
         "from moomdp import compiled; compiled.source_digest = lambda: 0"
         "; print(compiled.load_ahead_of_time()); import moomdp.agent, sys; print('numba' in sys.modules)"
