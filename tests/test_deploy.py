@@ -38,3 +38,15 @@ def test_dockerfile_installs_every_package_and_runs_the_cli():
         assert f"COPY {package} ./{package}" in text
     assert 'ENTRYPOINT ["moomdp"]' in text and text.startswith("# ") and "FROM python:3.11" in text
     assert "COPY pyproject.toml setup.py" in text  # setup.py builds the kernels compiled ahead of time
+
+
+def test_certificates_for_an_address_carry_it_as_an_ip_entry(tmp_path):
+    import subprocess
+
+    for host, entry in [("127.0.0.1", "IP Address:127.0.0.1"), ("localhost", "DNS:localhost")]:
+        subprocess.run(["bash", str(ROOT / "deploy" / "make-certs.sh"), str(tmp_path), host], check=True)
+        san = subprocess.run(
+            ["openssl", "x509", "-in", str(tmp_path / "router.pem"), "-noout", "-ext", "subjectAltName"],
+            capture_output=True, text=True, check=True,
+        ).stdout  # fmt: skip
+        assert san.split("\n")[1].strip() == entry
