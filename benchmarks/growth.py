@@ -59,5 +59,6 @@ def time_rebuild(table: QTable) -> float:
     rehash(index, table.keys, table.owner, int(table.counts[ROWS]))
     return time.perf_counter() - start
 
+
 if __name__ == "__main__":
     main()

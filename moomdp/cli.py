@@ -130,6 +130,24 @@ def parser() -> argparse.ArgumentParser:
     _add_spin(exp, "0 when runs go side by side, as by default; else 2")
     exp.set_defaults(trials=70, episodes=5000, time_limit=5000.0, out=Path("moomdp-experiment"))
 
+    secure = sub.add_parser(
+        "secure-config",
+        help="credentials and access control for a run: a router config and one client config per component",
+    )
+    _add_experiment(secure)  # the run's roles, hence its agents, come from the same flags as run
+    secure.set_defaults(out=Path("moomdp-access"))
+    secure.add_argument(
+        "--router-listen",
+        required=True,
+        metavar="ENDPOINT",
+        help="where the router listens, e.g. tcp/0.0.0.0:7447",
+    )
+    secure.add_argument(
+        "--connect",
+        metavar="ENDPOINT",
+        help="where the components reach the router (default: the --router-listen endpoint)",
+    )
+
     router = sub.add_parser("router", help="a Zenoh router for the components to meet at")
     router.add_argument("--run-id", help="accepted as by every component, though one router serves every run")
     _add_bus(router, run_id=False)
@@ -368,6 +386,21 @@ def _cmd_agent(args: argparse.Namespace) -> None:
     )
 
 
+def _cmd_secure_config(args: argparse.Namespace) -> None:
+    from moomdp.access import write_secure_setup
+
+    config = config_from_args(args)
+    write_secure_setup(
+        args.out, config.run_id, config.agent_ids, args.router_listen, args.connect or args.router_listen
+    )
+    names = ["env-server", "orchestrator", *config.agent_ids, "watch"]
+    print(f"wrote router.json5, credentials.txt and {', '.join(n + '.json5' for n in names)} in {args.out}/")
+    print(f"start the router with: moomdp router --zenoh-config {args.out / 'router.json5'}")
+    print(f"and each component with --zenoh-config {args.out}/<its id>.json5, e.g.")
+    print(f"  moomdp agent --agent {config.agent_ids[0]} --run-id {config.run_id} "
+          f"--zenoh-config {args.out / (config.agent_ids[0] + '.json5')}")  # fmt: skip
+
+
 def _cmd_router(args: argparse.Namespace) -> None:
     import os
     import signal
@@ -415,6 +448,7 @@ def _cmd_plot(args: argparse.Namespace) -> None:
 COMMANDS = {
     "run": _cmd_run,
     "experiment": _cmd_experiment,
+    "secure-config": _cmd_secure_config,
     "router": _cmd_router,
     "env-server": _cmd_env,
     "agent": _cmd_agent,

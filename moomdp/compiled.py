@@ -55,9 +55,23 @@ _mine = array("i8", readonly=True)
 _track, _generators = array("i8", 2), (array("u4", 2), array("i8"))  # agent.track; mt19937.streams
 # QTable.arrays(), then the agent's ints and floats, and the actions and sizes it writes
 _learner = (
-    _keys, _owner, array("f8", 2), array("f8"), array("i2"), _index, array("i8"), _free,
-    array("i8"), array("i4"), array("i4", 2), array("f8"), array("i4"),
-    array("i8"), array("f8"), array("u1"), array("u4"),
+    _keys,
+    _owner,
+    array("f8", 2),
+    array("f8"),
+    array("i2"),
+    _index,
+    array("i8"),
+    _free,
+    array("i8"),
+    array("i4"),
+    array("i4", 2),
+    array("f8"),
+    array("i4"),
+    array("i8"),
+    array("f8"),
+    array("u1"),
+    array("u4"),
 )
 
 EXPORTS: dict[str, tuple[Arg | None, tuple[Arg, ...]]] = {

@@ -160,7 +160,7 @@ class Participant(Component):
 
     def _ack(self, op: str, number: int, **fields: Any) -> None:
         ack = encode("ack", self.keys.run_id, id=self.ident, op=op, checkpoint=number, **fields)
-        self.bus.publish(self.keys.ack, ack)
+        self.bus.publish(self.keys.ack(self.ident), ack)
 
     def _on_config(self, key: str, payload: bytes) -> None:
         try:
@@ -177,7 +177,7 @@ class Participant(Component):
             self.rejections.add(key, "a different configuration than the one adopted")
             return
         self.bus.publish(
-            self.keys.ready,
+            self.keys.ready(self.ident),
             encode("ready", self.keys.run_id, role=self.role, id=self.ident, config=config_digest(config)),
         )
 
@@ -202,7 +202,7 @@ class Participant(Component):
             report = encode(
                 "report", self.keys.run_id, id=self.ident, rejected=self.rejections.summary(), dropped=dropped
             )
-            self.bus.publish(self.keys.report, report)
+            self.bus.publish(self.keys.report(self.ident), report)
             self.token.undeclare()  # tells the orchestrator it may leave too
         elif cmd == "abort":
             raise RunError(f"the orchestrator aborted the run: {msg.get('reason')}")

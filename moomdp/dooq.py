@@ -23,9 +23,7 @@ from moomdp.qtable import EMPTY
 
 
 @kernel(inline=True)
-def update(
-    q: np.ndarray, best: np.ndarray, policy: np.ndarray, row: int, action: int, target: float
-) -> int:
+def update(q: np.ndarray, best: np.ndarray, policy: np.ndarray, row: int, action: int, target: float) -> int:
     """Eq. 1 and Eq. 2 for Q(row, action) and ``target`` = r + gamma * max_a' Q(s', a')
     (r alone for a terminal s' or one never updated); return 1 if the entry was new.
 

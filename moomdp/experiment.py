@@ -232,9 +232,7 @@ def run_experiment(
                 }
                 (where / "usage.json").write_text(json.dumps(usage_file) + "\n")
                 if proc.returncode != 0:
-                    raise RunError(
-                        f"{_name(part)} failed; see {where}/log.txt"
-                    )
+                    raise RunError(f"{_name(part)} failed; see {where}/log.txt")
                 finished += 1
                 total = finished + len(todo) + len(running)
                 took = time.monotonic() - started

@@ -118,12 +118,16 @@ def run_processes(
     timeout: float,
     started: Callable[[dict[str, subprocess.Popen]], None] | None = None,
     bus_flags: Sequence[str] = (),
+    secure: bool = True,
 ) -> None:
     """Start the env server, one agent per miner and the orchestrator as separate
     processes on 127.0.0.1; wait for the orchestrator; stop them all. With checkpoints,
     the components meet at a router process of their own, which outlives any of them;
     without, at the env server, which then routes the steps itself: a step
     then crosses one link each way instead of two.
+    ``secure``: the router admits only the run's components, each logged in with its
+    own password and allowed only what its role needs (:mod:`moomdp.access`); the
+    configurations live in a private temporary directory for the run's length.
     ``started`` gets the processes by name once all are running (for measurements);
     ``bus_flags`` go to the components in the lockstep, the env server and the agents
     (``--spin-ms``).
@@ -131,29 +135,60 @@ def run_processes(
     Raises:
         RunError: a process failed (named), or a wait timed out.
     """
+    with tempfile.TemporaryDirectory(prefix="moomdp-access-") as access:  # mode 0700
+        _run_processes(config, out, timeout, started, bus_flags, Path(access) if secure else None)
+
+
+def _run_processes(
+    config: RunConfig,
+    out: Path,
+    timeout: float,
+    started: Callable[[dict[str, subprocess.Popen]], None] | None,
+    bus_flags: Sequence[str],
+    access: Path | None,
+) -> None:
+    from moomdp.access import write_secure_setup
     from moomdp.cli import config_flags
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     port = int(endpoint.rsplit(":", 1)[1])
+    if access is not None:
+        write_secure_setup(access, config.run_id, config.agent_ids, endpoint, endpoint)
+        print(
+            f"moomdp run: watch it with: moomdp watch --run-id {config.run_id} "
+            f"--zenoh-config {access / 'watch.json5'}",
+            file=sys.stderr,
+        )
+
+    def joins(name: str) -> list[str]:
+        """How component ``name`` reaches the others."""
+        return (
+            ["--connect", endpoint] if access is None else ["--zenoh-config", str(access / f"{name}.json5")]
+        )
+
+    routes = ["--listen", endpoint] if access is None else ["--zenoh-config", str(access / "router.json5")]
     common = ["--run-id", config.run_id, "--timeout", str(timeout)]
-    bus_args = [*common, "--connect", endpoint]
-    lockstep = [*bus_args, *bus_flags]
     state = ["--state-dir", str(out / "state")]
     procs: dict[str, subprocess.Popen] = {}
     try:
         if config.checkpoint_every:
-            procs["router"] = cli_process(["router", "--listen", endpoint])
+            procs["router"] = cli_process(["router", *routes])
             wait_for_port(port, timeout, procs["router"])
-            env_server = ["env-server", *lockstep, *state]
+            env_server = ["env-server", *common, *joins("env-server"), *bus_flags, *state]
         else:
-            env_server = ["env-server", *common, *bus_flags, "--listen", endpoint, *state]
+            env_server = ["env-server", *common, *bus_flags, *routes, *state]
             procs["env-server"] = cli_process(env_server)
             wait_for_port(port, timeout, procs["env-server"], "the env server")
         commands = {
             "env-server": env_server,
-            **{agent: ["agent", "--agent", agent, *lockstep, *state] for agent in config.agent_ids},
-            "orchestrator": ["orchestrator", *bus_args, *config_flags(config), "--out", str(out)],
-        }
+            **{
+                agent: ["agent", "--agent", agent, *common, *joins(agent), *bus_flags, *state]
+                for agent in config.agent_ids
+            },
+            "orchestrator": [
+                "orchestrator", *common, *joins("orchestrator"), *config_flags(config), "--out", str(out)
+            ],
+        }  # fmt: skip
         for name, command in commands.items():
             if name not in procs:
                 procs[name] = cli_process(command)
@@ -172,7 +207,8 @@ def run_processes(
                 print(
                     f"moomdp run: {name} exited with code {proc.returncode}; restarting it", file=sys.stderr
                 )
-                again = ["orchestrator", *bus_args, "--resume", str(out)] if name == "orchestrator" else None
+                again = ["orchestrator", *common, *joins("orchestrator"), "--resume", str(out)]
+                again = again if name == "orchestrator" else None
                 procs[name] = cli_process(again or commands[name])
             time.sleep(0.05)
         for name, proc in procs.items():

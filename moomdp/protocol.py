@@ -21,7 +21,7 @@ from typing import Any
 import msgpack
 import numpy as np
 
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 MAX_PAYLOAD = 4 * 1024 * 1024
 
 # done flags of a state entry
@@ -58,17 +58,17 @@ class Keys:
     def config(self) -> str:
         return f"{self.root}/config"
 
-    @property
-    def ready(self) -> str:
-        return f"{self.root}/ready"
+    # A participant's own key for each of these, as for its actions, so that a router's
+    # access control can keep anyone from speaking for another component.
 
-    @property
-    def ack(self) -> str:
-        return f"{self.root}/ack"
+    def ready(self, ident: str) -> str:
+        return f"{self.root}/ready/{ident}"
 
-    @property
-    def report(self) -> str:
-        return f"{self.root}/report"
+    def ack(self, ident: str) -> str:
+        return f"{self.root}/ack/{ident}"
+
+    def report(self, ident: str) -> str:
+        return f"{self.root}/report/{ident}"
 
     @property
     def episodes(self) -> str:
@@ -164,6 +164,19 @@ def int_row(row: Any, length: int, what: str) -> tuple[int, ...]:
     if not isinstance(row, tuple) or len(row) != length or not all(type(v) is int for v in row):
         raise ProtocolError(f"bad {what}")
     return row
+
+
+def sender(key: str, msg: dict) -> str:
+    """The ``id`` of a message on a participant's own key (``.../ready/<id>``), which
+    must be the key's last chunk.
+
+    Raises:
+        ProtocolError: no id, or another component's key.
+    """
+    ident = field(msg, "id", str)
+    if key.rpartition("/")[2] != ident:
+        raise ProtocolError("sent on another component's key")
+    return ident
 
 
 class Rejections:

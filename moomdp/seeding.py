@@ -21,4 +21,3 @@ def generator(seed: int, trial: int, component: str) -> random.Random:
     entropy = [seed, trial, zlib.crc32(component.encode())]
     (state,) = np.random.SeedSequence(entropy).generate_state(1, dtype=np.uint64)
     return random.Random(int(state))
-

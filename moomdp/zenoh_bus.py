@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import os
+import socket
 import sys
 import tempfile
 import threading
@@ -104,6 +106,21 @@ def _json_list(items: Sequence[str]) -> str:
     return "[" + ",".join(f'"{e}"' for e in items) + "]"
 
 
+def _login_hint(config: zenoh.Config) -> str:
+    """Why a session with credentials could not open, when its router is there: Zenoh
+    says only that it could not connect, whether or not the router refused the login."""
+    if json.loads(config.get_json("transport/auth/usrpwd/user") or "null") is None:
+        return ""
+    for endpoint in json.loads(config.get_json("connect/endpoints") or "[]"):
+        host, _, port = endpoint.partition("/")[2].rpartition(":")
+        try:
+            with socket.create_connection((host.strip("[]"), int(port)), timeout=1.0):
+                return f" (the router at {endpoint} answers: authentication failed; check user and password)"
+        except (OSError, ValueError):
+            continue
+    return ""
+
+
 class _StderrHeld:
     """Hold what is written to file descriptor 2 (where Rust's panics go) in a file
     while the block runs, then pass it on, unless ``discard`` was set."""
@@ -150,7 +167,9 @@ class ZenohBus(Bus):
             try:
                 self._session = zenoh.open(config)
             except zenoh.ZError as exc:
-                raise BusError(f"cannot open a Zenoh session: {_first_line(exc)}") from None
+                raise BusError(
+                    f"cannot open a Zenoh session: {_first_line(exc)}{_login_hint(config)}"
+                ) from None
             except BaseException as exc:  # pyo3's PanicException derives from BaseException
                 if type(exc).__name__ != "PanicException":
                     raise

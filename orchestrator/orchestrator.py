@@ -30,7 +30,7 @@ from moomdp.bus import Bus
 from moomdp.checkpoint import read_manifests, write_manifest
 from moomdp.component import Component, RunError, claim, config_digest
 from moomdp.config import RunConfig
-from moomdp.protocol import Keys, ProtocolError, Rejections, decode, encode, field, int_row
+from moomdp.protocol import Keys, ProtocolError, Rejections, decode, encode, field, int_row, sender
 from moomdp.results import Row
 from moomdp.schedule import trial_schedule
 
@@ -108,9 +108,9 @@ class Orchestrator(Component):
                 self.log.warning("%s", note)
             if self.checkpoints[-1][1]["config"] != config.to_dict():
                 raise RunError(f"the checkpoints in {self.checkpoint_dir} belong to another configuration")
-        bus.subscribe(self.keys.ack, self._on_ack)
-        bus.subscribe(self.keys.ready, self._on_ready)
-        bus.subscribe(self.keys.report, self._on_report)
+        bus.subscribe(self.keys.ack("*"), self._on_ack)
+        bus.subscribe(self.keys.ready("*"), self._on_ready)
+        bus.subscribe(self.keys.report("*"), self._on_report)
         bus.subscribe(self.keys.result, self._on_result)
         bus.watch_tokens(self.keys.alive_all, self._on_token)
         claim(bus, self.keys.alive(self.role, self.ident), self.ident, config.run_id)
@@ -140,7 +140,7 @@ class Orchestrator(Component):
         """A component's last word: the messages it rejected or dropped."""
         try:
             msg = decode(payload, "report", self.keys.run_id)
-            ident, rejected = field(msg, "id", str), field(msg, "rejected", dict)
+            ident, rejected = sender(key, msg), field(msg, "rejected", dict)
             if ident not in self.expected or not all(type(n) is int for n in rejected.values()):
                 raise ProtocolError("bad report")
             if not self.awaiting_reports or ident in self.reports:
@@ -155,7 +155,7 @@ class Orchestrator(Component):
     def _on_ready(self, key: str, payload: bytes) -> None:
         try:
             msg = decode(payload, "ready", self.keys.run_id)
-            ident, role = field(msg, "id", str), field(msg, "role", str)
+            ident, role = sender(key, msg), field(msg, "role", str)
             if self.expected.get(ident) != role:
                 raise ProtocolError("not a component of this run")
             if field(msg, "config", str) != self.digest:
@@ -274,7 +274,7 @@ class Orchestrator(Component):
     def _on_ack(self, key: str, payload: bytes) -> None:
         try:
             msg = decode(payload, "ack", self.keys.run_id)
-            ident, op, number = field(msg, "id", str), field(msg, "op", str), field(msg, "checkpoint", int)
+            ident, op, number = sender(key, msg), field(msg, "op", str), field(msg, "checkpoint", int)
             if ident not in self.expected:
                 raise ProtocolError("not a component of this run")
         except ProtocolError as exc:

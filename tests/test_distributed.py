@@ -106,7 +106,8 @@ def garbage(endpoint, run_id, seconds):
     kinds = {
         keys.state: "state", keys.action("miner-0"): "action", keys.action("miner-1"): "action",
         keys.action("intruder"): "action", keys.episodes: "episodes", keys.result: "result",
-        keys.config: "config", keys.ready: "ready", keys.control: "control", keys.ack: "ack",
+        keys.config: "config", keys.ready("miner-0"): "ready", keys.control: "control",
+        keys.ack("miner-0"): "ack",
     }  # fmt: skip
     rng = random.Random(0)
     bus = ZenohBus(zenoh_config("client", [endpoint]))

@@ -29,7 +29,7 @@ def attack(endpoint: str, run_id: str) -> None:
         bus.publish(keys.control, encode("control", run_id, cmd="checkpoint", checkpoint=999999))
         bus.publish(keys.control, encode("control", run_id, cmd="stop"))
         for ident in ("env-server", "miner-0"):
-            bus.publish(keys.report, encode("report", run_id, id=ident, rejected={}, dropped=0))
+            bus.publish(keys.report(ident), encode("report", run_id, id=ident, rejected={}, dropped=0))
         token = bus.declare_token(keys.alive("orchestrator", "fake"))
         time.sleep(1.0)
         token.undeclare()
@@ -58,7 +58,13 @@ def test_forged_control_reports_and_tokens_change_nothing(router, tmp_path, clea
         assert rejected[ident]["moomdp/forged/control a stop while trials are still due"] == 1, rejected
         assert rejected[ident]["moomdp/forged/control a checkpoint that does not follow the last one"] == 1
         assert rejected[ident] == rejected["miner-1"]  # the forged reports did not replace theirs
-    assert rejected["orchestrator"]["moomdp/forged/report a report before the stop, or a second one"] == 2
+    for ident in ("env-server", "miner-0"):
+        assert (
+            rejected["orchestrator"][
+                f"moomdp/forged/report/{ident} a report before the stop, or a second one"
+            ]
+            == 1
+        )
     parts = sorted(p.name for p in (tmp_path / "state" / "forged" / "miner-0").glob("part-*.pkl"))
     assert parts and "part-999999.pkl" not in parts
 

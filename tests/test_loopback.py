@@ -156,7 +156,7 @@ class Saboteur(Component):
                 encode("episodes", "t", trials=[[7, 0, 0, 0]]),  # no such trial
             ],
             self.keys.result: [encode("result", "t", trials=[[0, 999, 1, 1.0, 1.0, 1.0]])],
-            self.keys.ready: [encode("ready", "t", role="agent", id="miner-7", config="x")],
+            self.keys.ready("miner-7"): [encode("ready", "t", role="agent", id="miner-7", config="x")],
             self.keys.control: [encode("control", "t", cmd="explode")],
             self.keys.config: [encode("config", "t", config={"trials": -1})],
         }
@@ -187,7 +187,7 @@ def test_malformed_messages_on_every_topic_are_counted_and_change_nothing(refere
     assert agents[0].rejections.counts[("moomdp/t/state", "foreign run")] > 0
     assert agents[0].rejections.counts[("moomdp/t/state", "step out of sequence")] > 0
     assert orch.rejections.counts[("moomdp/t/result", "unexpected episode")] > 0
-    assert orch.rejections.counts[("moomdp/t/ready", "not a component of this run")] > 0
+    assert orch.rejections.counts[("moomdp/t/ready/miner-7", "not a component of this run")] > 0
     assert rejected > saboteur.sent  # garbage on shared keys reaches several components
     # and every component's counts reach the run's summary
     summary = orch.summary()["rejected_messages"]
@@ -303,8 +303,10 @@ def test_a_component_of_another_schema_or_configuration_is_named_when_refused():
     config = RunConfig(run_id="t", trials=1, episodes=5)
     comps = [Orchestrator(bus, config, timeout=0.5), EnvServer(bus, "t"), AgentNode(bus, "t", "miner-0")]
     keys = Keys("t")
-    bus.publish(keys.ready, msgpack.packb({"v": 1, "kind": "ready", "run": "t", "id": "miner-1"}))
-    bus.publish(keys.ready, encode("ready", "t", role="agent", id="miner-2", config="0123456789abcdef"))
+    bus.publish(keys.ready("miner-1"), msgpack.packb({"v": 1, "kind": "ready", "run": "t", "id": "miner-1"}))
+    bus.publish(
+        keys.ready("miner-2"), encode("ready", "t", role="agent", id="miner-2", config="0123456789abcdef")
+    )
     with pytest.raises(RunError) as err:
         serve(bus, comps)
     assert "miner-1 (agent; it speaks schema version 1)" in str(err.value)

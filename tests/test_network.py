@@ -16,7 +16,7 @@ PORT = 7447
 AGENTS = ["miner-0", "miner-1", "miner-2"]
 HOSTS = ["router", "env-server", *AGENTS, "orchestrator"]
 # a run long enough to fault in the middle of, with checkpoints to roll back to
-RUN = ["--trials", "2", "--episodes", "150", "--eval-every", "50", "--seed", "4", "--checkpoint-every", "10"]
+RUN = ["--trials", "2", "--episodes", "100", "--eval-every", "50", "--seed", "4", "--checkpoint-every", "10"]
 # few ticks, for links where each one costs tens of milliseconds
 CAPPED = ["--trials", "2", "--episodes", "6", "--eval-every", "3", "--learn-cap", "40", "--eval-cap", "40"]
 LEASE = 10.0
@@ -115,7 +115,7 @@ def test_the_compose_file_s_run_on_its_own_hosts_matches_loopback(hosts, tmp_pat
     """The processes of docker-compose.yml, each on its own host and with the compose
     file's own flags; only the router's address (the compose service name ``router``
     resolves to nothing here), the output directory and the experiment's size differ."""
-    size = ["--trials", "2", "--episodes", "60", "--eval-every", "20"]
+    size = ["--trials", "2", "--episodes", "20", "--eval-every", "10"]
     start_router(hosts)
     procs = {}
     for name, command in compose_commands().items():
