@@ -131,9 +131,12 @@ def memory_kib(pid: int) -> dict[str, int]:
     }
 
 
-def distributed(config: RunConfig, peaks: dict[str, dict[str, int]] | None = None) -> dict:
-    """Run ``config`` as processes; return its summary (and fill ``peaks``: per process,
-    the highest of each :data:`MEMORY` figure sampled, KiB)."""
+def distributed(
+    config: RunConfig, peaks: dict[str, dict[str, int]] | None = None, secure: bool = True
+) -> dict:
+    """Run ``config`` as processes, as ``moomdp run`` does (``secure``: behind its access
+    control); return its summary (and fill ``peaks``: per process, the highest of each
+    :data:`MEMORY` figure sampled, KiB)."""
     stop = threading.Event()
 
     def watch(procs):
@@ -153,7 +156,7 @@ def distributed(config: RunConfig, peaks: dict[str, dict[str, int]] | None = Non
 
     with tempfile.TemporaryDirectory() as out:
         try:
-            run_processes(config, Path(out), 60.0, watch if peaks is not None else None)
+            run_processes(config, Path(out), 60.0, watch if peaks is not None else None, secure=secure)
         finally:
             stop.set()
         return json.loads((Path(out) / "summary.json").read_text())

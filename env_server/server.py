@@ -36,6 +36,8 @@ from moomdp.protocol import (
 
 HEARTBEAT = 1.0
 """Seconds between the empty result messages that show the server is stepping."""
+VIEW_EVERY = 0.05
+"""Seconds between the state messages copied to ``view`` for viewers (``moomdp watch``)."""
 RESEND = 1.0
 """Seconds a tick waits for its last action before its state goes out again, to every
 agent (those that answered answer the same again): a message lost on the way then
@@ -75,6 +77,7 @@ class EnvServer(Participant):
         self.deadline = 0.0
         self.heartbeat = 0.0
         self.state_msg, self.sent_at = b"", 0.0  # this tick's state and when it went out, for RESEND
+        self.next_view = 0.0  # when the next state goes to the viewers too
         self.waited = 0.0  # seconds after sent_at at which the state goes out again
         self.resent_tick = -1  # the last tick sent again: its agents' second answers are expected
         # Both are streams (see Bus.subscribe): the orchestrator sends episode commands
@@ -165,6 +168,9 @@ class EnvServer(Participant):
             entries["joint"] = self.last_joint[slots[self.observes_joint[slots]]].tobytes()
         self.state_msg = encode("state", self.keys.run_id, tick=self.tick_no, objects=objects, **entries)
         self.bus.publish(self.keys.state, self.state_msg)
+        if self.sent_at >= self.next_view:  # viewers get a frame's worth, never holding a tick back
+            self.next_view = self.sent_at + VIEW_EVERY
+            self.bus.publish(self.keys.view, self.state_msg, droppable=True)
 
     def _on_action(self, key: str, payload: bytes) -> None:
         agent = key.rsplit("/", 1)[-1]

@@ -55,7 +55,7 @@ def grants(run_id: str, role: str, ident: str) -> Grants:
         )
     if role == "env-server":
         return Grants(
-            put=(k.state, k.result, *participant(ident)),
+            put=(k.state, k.view, k.result, *participant(ident)),
             receive=(k.config, k.control, k.episodes, k.actions),
             tokens=(k.alive("env-server", ident),),
             watch=(orchestrator,),
@@ -69,7 +69,7 @@ def grants(run_id: str, role: str, ident: str) -> Grants:
         )
     if role == "watch":
         return Grants(
-            put=(), receive=(k.config, k.state, k.result, k.control), tokens=(k.alive("watch", "*"),)
+            put=(), receive=(k.config, k.view, k.result, k.control), tokens=(k.alive("watch", "*"),)
         )
     raise ValueError(f"unknown role {role!r}")
 

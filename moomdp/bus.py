@@ -39,8 +39,10 @@ class Bus(ABC):
     cuts them off from each other."""
 
     @abstractmethod
-    def publish(self, key: str, payload: bytes) -> None:
-        """Send ``payload`` to every subscription matching ``key``; never drops it."""
+    def publish(self, key: str, payload: bytes, droppable: bool = False) -> None:
+        """Send ``payload`` to every subscription matching ``key``; never drops it,
+        unless ``droppable``: then a subscriber that cannot keep up loses it rather than
+        hold the sender back (what viewers receive)."""
 
     @abstractmethod
     def subscribe(self, key_expr: str, handler: Handler, stream: bool = False) -> None:
@@ -94,7 +96,7 @@ class LoopbackBus(Bus):
         self._queue: deque[tuple[Callable, str, object]] = deque()
         self._routes: dict[str, list[Handler]] = {}
 
-    def publish(self, key: str, payload: bytes) -> None:
+    def publish(self, key: str, payload: bytes, droppable: bool = False) -> None:
         handlers = self._routes.get(key)
         if handlers is None:
             handlers = self._routes[key] = [h for expr, h in self._subs if key_matches(expr, key)]

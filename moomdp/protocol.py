@@ -86,6 +86,11 @@ class Keys:
         return f"{self.root}/action/*"
 
     @property
+    def view(self) -> str:
+        """The state messages for viewers: a droppable copy, a few per second."""
+        return f"{self.root}/view"
+
+    @property
     def result(self) -> str:
         return f"{self.root}/result"
 

@@ -2,7 +2,9 @@
 
 It joins like any component (a liveliness token under ``alive/watch/``, so the
 orchestrator announces the configuration to it) but only listens: ``config``,
-``state`` and ``result``. It keeps just the latest state, so it never slows a run.
+``view`` (the env server's droppable copy of the state messages, a few per second, so
+a viewer that reads slowly or not at all holds no step back), ``result`` and
+``control``. It keeps just the latest state.
 """
 
 from __future__ import annotations
@@ -70,7 +72,7 @@ def watch(open_bus: Callable[[], Bus], run_id: str, trial: int, out=sys.stdout) 
     bus = open_bus()
     try:
         bus.subscribe(keys.config, on_config)
-        bus.subscribe(keys.state, on_state)
+        bus.subscribe(keys.view, on_state)
         bus.subscribe(keys.result, on_result)
         bus.subscribe(keys.control, on_control)
         bus.declare_token(keys.alive("watch", f"watch-{os.getpid()}"))

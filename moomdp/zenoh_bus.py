@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import os
 import socket
 import sys
@@ -189,12 +190,14 @@ class ZenohBus(Bus):
         self.spin = spin
         self._busy = False  # the last dispatch ran handlers: traffic is flowing
 
-    def publish(self, key: str, payload: bytes) -> None:
+    def publish(self, key: str, payload: bytes, droppable: bool = False) -> None:
         pub = self._publishers.get(key)
         if pub is None:
-            # Step messages must never be dropped: BLOCK instead of the default DROP.
+            # Step messages must never be dropped: BLOCK instead of the default DROP,
+            # which a router then holds back for a subscriber that reads slowly.
+            congestion = zenoh.CongestionControl.DROP if droppable else zenoh.CongestionControl.BLOCK
             pub = self._publishers[key] = self._session.declare_publisher(
-                key, congestion_control=zenoh.CongestionControl.BLOCK, express=True
+                key, congestion_control=congestion, express=not droppable
             )
         pub.put(payload)
 
@@ -273,7 +276,12 @@ class ZenohBus(Bus):
             pub.undeclare()
         self._declared.clear()
         self._publishers.clear()
-        self._session.close()
+        try:
+            self._session.close()
+        except zenoh.ZError as exc:
+            # a peer that stopped reading (a suspended viewer) can keep its link from
+            # closing in time; this session is done with all the same
+            logging.getLogger("moomdp.bus").warning("Zenoh session closed uncleanly: %s", _first_line(exc))
 
 
 class _ZenohToken(Token):

@@ -197,18 +197,23 @@ def test_a_default_run_admits_only_its_own_components(tmp_path):
     with pytest.raises(BusError, match="Unable to connect"):
         ZenohBus(zenoh_config("client", [endpoint]))
     viewer = ZenohBus(zenoh_config("client", config_file=watch_config))
-    seen = []
+    rogue = ZenohBus(
+        zenoh_config("client", config_file=watch_config)
+    )  # another session: the router judges it
+    seen, steps = [], []
     try:
-        viewer.subscribe(Keys("own").state, lambda k, p: seen.append(p))
-        forge(viewer, "own")
+        viewer.subscribe(Keys("own").view, lambda k, p: seen.append(p))
+        viewer.subscribe(Keys("own").state, lambda k, p: steps.append(p))  # the agents' feed: denied
+        forge(rogue, "own")
         deadline = time.monotonic() + 10
         while not seen and time.monotonic() < deadline:
             viewer.dispatch(0.1)
     finally:
         viewer.close()
+        rogue.close()
     _, err = run.communicate(timeout=120)
     assert run.returncode == 0, err
-    assert seen  # the viewer saw steps
+    assert seen and not steps  # the viewer saw the view, not the lockstep's state messages
     loopback = moomdp("run", "--loopback", *SMALL, "--run-id", "own", "--out", str(tmp_path / "loop"))
     assert loopback.returncode == 0, loopback.stderr
     assert (tmp_path / "out" / "results.csv").read_text() == (tmp_path / "loop" / "results.csv").read_text()
@@ -247,3 +252,40 @@ def test_tls_router_refuses_plain_tcp_and_accepts_a_certified_client(tmp_path):
     finally:
         router.terminate()
         router.wait(10)
+
+
+def test_a_slow_viewer_and_a_suspended_one_change_nothing(tmp_path):
+    """Viewers get a droppable copy of the steps: one that takes 0.1 s per sample and
+    a ``moomdp watch`` stopped with SIGSTOP hold no step back and change no result."""
+    run = subprocess.Popen(
+        [sys.executable, "-m", "moomdp", "run", *SMALL, "--run-id", "slow", "--out", str(tmp_path / "out")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    watch_config = run.stderr.readline().split("--zenoh-config ")[1].strip()
+    endpoint = json.loads(Path(watch_config).read_text())["connect"]["endpoints"][0]
+    wait_for_port(int(endpoint.rsplit(":", 1)[1]), 30, run)
+    watcher = spawn("watch", "--run-id", "slow", "--zenoh-config", watch_config)
+    slow = ZenohBus(zenoh_config("client", config_file=watch_config))
+    samples = []
+
+    def dawdle(key: str, payload: bytes) -> None:
+        samples.append(key)
+        time.sleep(0.1)
+
+    try:
+        for key in (Keys("slow").view, Keys("slow").result, Keys("slow").config, Keys("slow").control):
+            slow.subscribe(key, dawdle)
+        time.sleep(1)
+        watcher.send_signal(signal.SIGSTOP)
+        while run.poll() is None:
+            slow.dispatch(0.1)
+        _, err = run.communicate(timeout=120)
+    finally:
+        slow.close()
+        watcher.kill()
+        watcher.wait()
+    assert run.returncode == 0, err
+    assert samples
+    loopback = moomdp("run", "--loopback", *SMALL, "--run-id", "slow", "--out", str(tmp_path / "loop"))
+    assert loopback.returncode == 0, loopback.stderr
+    assert (tmp_path / "out" / "results.csv").read_text() == (tmp_path / "loop" / "results.csv").read_text()
