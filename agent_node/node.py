@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from moomdp.agent import Entries, LearningAgent
+from moomdp.agent import CODE, Entries, LearningAgent
 from moomdp.bus import Bus
 from moomdp.component import Participant, RunError
 from moomdp.config import RunConfig
@@ -116,7 +116,9 @@ class AgentNode(Participant):
                 raise ProtocolError("stale tick")
             e = columns(msg, STATE_COLUMNS)
             n = len(e["trial"])
-            objects = self.codec.arrays(msg.get("objects"), n)
+            objects = {
+                k: c.astype(CODE, copy=False) for k, c in self.codec.arrays(msg.get("objects"), n).items()
+            }
             entries = Entries(
                 e["trial"], e["episode"], e["step"], e["evaluation"], e["reward"], e["done"],
                 objects["miner"], objects["gold"],

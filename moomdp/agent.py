@@ -53,11 +53,14 @@ FAULTS = (
 N_FAULTS = len(FAULTS)
 DOOQ_RULE, Q_RULE = 0, 1
 NO_JOINT = np.zeros((0, 0), np.uint8)  # the joint actions of a learner that takes none
+CODE = np.dtype(np.uint16)
+"""The object codes the kernels take: every class as two bytes, wide enough for every
+size a configuration accepts, so the kernels compiled ahead of time serve them all."""
 
 
 class Entries(NamedTuple):
     """A tick's entries, one per trial, as the state message's columns: ``miners`` and
-    ``gold`` are (n, count) codes."""
+    ``gold`` are (n, count) codes of dtype :data:`CODE`."""
 
     trials: np.ndarray
     episode: np.ndarray

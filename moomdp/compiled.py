@@ -47,9 +47,10 @@ def array(dtype: str, ndim: int = 1, readonly: bool = False) -> Arg:
 INT, VOID = Arg("i8"), None
 _column = array("u4", readonly=True)
 _ro_u1, _ro_grid = array("u1", readonly=True), array("u1", 2, readonly=True)
+_codes = array("u2", 2, readonly=True)  # objects as agent.CODE, whatever a class's width on the wire
 _index, _keys, _owner, _free = array("i4"), array("i2", 2), array("i4"), array("i4")
 # a tick's entries (agent.Entries) as they come from a message, and one agent's positions in them
-_entries = (_column, _column, _column, _ro_u1, array("f8", readonly=True), _ro_u1, _ro_grid, _ro_grid)
+_entries = (_column, _column, _column, _ro_u1, array("f8", readonly=True), _ro_u1, _codes, _codes)
 _mine = array("i8", readonly=True)
 
 _track, _generators = array("i8", 2), (array("u4", 2), array("i8"))  # agent.track; mt19937.streams

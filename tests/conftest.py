@@ -29,13 +29,18 @@ def one_line_error(proc: subprocess.CompletedProcess | subprocess.Popen, stderr:
     return lines[-1]
 
 
+_LOOPBACK: dict[tuple[str, ...], str] = {}
+
+
 def loopback_results(tmp_path_factory, args: list[str]) -> str:
     """results.csv of ``moomdp run --loopback`` with ``args``: what every other way of
-    running the same command must reproduce."""
-    out = tmp_path_factory.mktemp("loopback")
-    done = moomdp("run", "--loopback", *args, "--out", str(out))
-    assert done.returncode == 0, done.stderr
-    return (out / "results.csv").read_text()
+    running the same command must reproduce. Run once per session for the same args."""
+    if tuple(args) not in _LOOPBACK:
+        out = tmp_path_factory.mktemp("loopback")
+        done = moomdp("run", "--loopback", *args, "--out", str(out))
+        assert done.returncode == 0, done.stderr
+        _LOOPBACK[tuple(args)] = (out / "results.csv").read_text()
+    return _LOOPBACK[tuple(args)]
 
 
 @pytest.fixture

@@ -41,11 +41,24 @@ def libraries(pid: int) -> set[str]:
         return set()
 
 
-@pytest.mark.parametrize("algorithm", ["dooq,dql", "saql", "maql"])
-def test_agent_processes_load_no_llvm_and_match_loopback(tmp_path, tmp_path_factory, algorithm):
+LARGEST = ["--trials", "1", "--episodes", "2", "--eval-every", "1", "--learn-cap", "20", "--eval-cap", "20"]
+LARGEST += ["--grid", "64", "--gold", "1024"]  # two-byte codes for both classes
+
+
+@pytest.mark.parametrize(
+    "flags",
+    [
+        [*SMALL, "--algorithm", "dooq,dql"],
+        [*SMALL, "--algorithm", "saql"],
+        [*SMALL, "--algorithm", "maql"],
+        [*LARGEST, "--algorithm", "dooq"],
+        [*LARGEST, "--algorithm", "saql", "--miners", "50"],  # 250 moves: the most one byte holds
+    ],
+    ids=["dooq,dql", "saql", "maql", "dooq-largest-map", "saql-largest"],
+)
+def test_agent_processes_load_no_llvm_and_match_loopback(tmp_path, tmp_path_factory, flags):
     """DOO-Q's rule (with DOO-Q's κ and DQL's in one run), Q-learning's on dense rows
-    and on MAQL's sparse ones."""
-    flags = [*SMALL, "--algorithm", algorithm]
+    and on MAQL's sparse ones, and the largest sizes a configuration accepts."""
     config = config_from_args(parser().parse_args(["run", *flags]))
     seen: dict[str, set[str]] = {}
     done = threading.Event()

@@ -401,12 +401,12 @@ class LosingBus(LoopbackBus):
         super().__init__()
         self.key, self.nth, self.after, self.seen = key, nth, after, 0
 
-    def publish(self, key: str, payload: bytes) -> None:
+    def publish(self, key: str, payload: bytes, droppable: bool = False) -> None:
         if key == self.key:
             self.seen += 1
             if self.seen == self.nth or (self.after and self.seen > self.nth):
                 return
-        super().publish(key, payload)
+        super().publish(key, payload, droppable)
 
 
 @pytest.mark.parametrize(

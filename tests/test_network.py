@@ -16,7 +16,7 @@ PORT = 7447
 AGENTS = ["miner-0", "miner-1", "miner-2"]
 HOSTS = ["router", "env-server", *AGENTS, "orchestrator"]
 # a run long enough to fault in the middle of, with checkpoints to roll back to
-RUN = ["--trials", "2", "--episodes", "100", "--eval-every", "50", "--seed", "4", "--checkpoint-every", "10"]
+RUN = ["--trials", "2", "--episodes", "150", "--eval-every", "50", "--seed", "4", "--checkpoint-every", "10"]
 # few ticks, for links where each one costs tens of milliseconds
 CAPPED = ["--trials", "2", "--episodes", "6", "--eval-every", "3", "--learn-cap", "40", "--eval-cap", "40"]
 LEASE = 10.0

@@ -10,7 +10,8 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import SMALL, moomdp, one_line_error, spawn
+from conftest import SMALL, loopback_results, moomdp, one_line_error, spawn
+from test_recovery import RUN as CHECKPOINTED  # a run with checkpoints, long enough to kill an agent in
 
 from moomdp.launch import free_port, wait_for_port
 from moomdp.protocol import Keys, encode
@@ -140,21 +141,7 @@ def test_a_wrong_password_says_authentication_failed(secured, tmp_path):
     assert "authentication failed; check user and password" in one_line_error(done, done.stderr)
 
 
-CHECKPOINTED = [
-    "--trials",
-    "2",
-    "--episodes",
-    "150",
-    "--eval-every",
-    "50",
-    "--seed",
-    "4",
-    "--checkpoint-every",
-    "10",
-]
-
-
-def test_a_secured_run_with_checkpoints_survives_a_killed_agent(tmp_path):
+def test_a_secured_run_with_checkpoints_survives_a_killed_agent(tmp_path, tmp_path_factory):
     where, endpoint = secure_config(tmp_path, "acl-ck", CHECKPOINTED)
     router = spawn("router", "--zenoh-config", str(where / "router.json5"))
     wait_for_port(int(endpoint.rsplit(":", 1)[1]), 10, router)
@@ -174,9 +161,7 @@ def test_a_secured_run_with_checkpoints_survives_a_killed_agent(tmp_path):
     finally:
         router.terminate()
         router.wait(10)
-    loopback = moomdp("run", "--loopback", *CHECKPOINTED, "--out", str(tmp_path / "loop"))
-    assert loopback.returncode == 0, loopback.stderr
-    assert (tmp_path / "out" / "results.csv").read_text() == (tmp_path / "loop" / "results.csv").read_text()
+    assert (tmp_path / "out" / "results.csv").read_text() == loopback_results(tmp_path_factory, CHECKPOINTED)
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert set(summary["rejected_messages"]) == {"orchestrator", "env-server", *AGENTS}
 
