@@ -191,8 +191,8 @@ class Participant(Component):
         if cmd == "stop":
             if self.stopped:
                 return
-            due = [t for t in self.config.trial_numbers if t not in self.released] if self.config else []
-            if due:  # the orchestrator stops a run once every trial is released
+            # the orchestrator stops a run once every trial is released
+            if self.config and any(t not in self.released for t in self.config.trial_numbers):
                 self.rejections.add(key, "a stop while trials are still due")
                 return
             # The router stays until the orchestrator, which leaves last, has gone: the
