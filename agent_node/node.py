@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from moomdp.agent import CODE, Entries, LearningAgent
+from moomdp.agent import Entries, LearningAgent, objects
 from moomdp.bus import Bus
 from moomdp.component import Participant, RunError
 from moomdp.config import RunConfig
@@ -50,7 +50,7 @@ class AgentTrial:
 
 
 class AgentNode(Participant):
-    """Agent ``agent_id`` (``miner-<i>``, or ``saql``) of run ``run_id``."""
+    """Agent ``agent_id`` (one of the domain's agents, or ``saql``) of run ``run_id``."""
 
     role = "agent"
 
@@ -70,7 +70,9 @@ class AgentNode(Participant):
                 f"agent id {self.ident} is not in run {config.run_id} "
                 f"(its agents are {', '.join(config.agent_ids)})"
             )
-        self.codec = LearningAgent.codec(config)
+        self.codec = config.domain_model.codec()
+        self.n_agents = len(config.domain_model.agents)
+        self.radix = len(config.domain_model.agents[0].actions)  # of a joint action (MAQL: agents alike)
         self.agents = [LearningAgent(config, self.ident, a) for a in config.algorithms]
         self.first, self.period = config.first_trial, config.trials  # trials of each algorithm
         self.trials = {t: self._place(t) for t in config.trial_numbers}
@@ -116,12 +118,9 @@ class AgentNode(Participant):
                 raise ProtocolError("stale tick")
             e = columns(msg, STATE_COLUMNS)
             n = len(e["trial"])
-            objects = {
-                k: c.astype(CODE, copy=False) for k, c in self.codec.arrays(msg.get("objects"), n).items()
-            }
             entries = Entries(
                 e["trial"], e["episode"], e["step"], e["evaluation"], e["reward"], e["done"],
-                objects["miner"], objects["gold"],
+                objects(self.codec, self.codec.arrays(msg.get("objects"), n)),
             )  # fmt: skip
             parts = self._parts(entries.trials)
             joint = [self._joint(msg, len(mine)) if agent.observes_joint else None for agent, mine in parts]
@@ -177,14 +176,13 @@ class AgentNode(Participant):
         return parts
 
     def _joint(self, msg: dict, n: int) -> np.ndarray:
-        """The (n, miners) joint actions u_{k-1} that led to the ``n`` entries of MAQL's
+        """The (n, agents) joint actions u_{k-1} that led to the ``n`` entries of MAQL's
         trials, in entry order.
 
         Raises:
-            ProtocolError: the message has none, or not one valid action per miner and entry.
+            ProtocolError: the message has none, or not one valid action per agent and entry.
         """
-        spec = self.config.spec
         joint = np.frombuffer(field(msg, "joint", bytes), np.uint8)
-        if len(joint) != n * spec.miners or (n and joint.max() >= spec.n_actions):
+        if len(joint) != n * self.n_agents or (n and joint.max() >= self.radix):
             raise ProtocolError("bad joint actions")
-        return joint.reshape(n, spec.miners)
+        return joint.reshape(n, self.n_agents)

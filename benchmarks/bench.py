@@ -43,7 +43,6 @@ from pathlib import Path
 from moomdp import compiled
 from moomdp.codec import StateCodec
 from moomdp.config import RunConfig
-from moomdp.goldmine import Goldmine
 from moomdp.launch import free_port, run_loopback, run_processes
 from moomdp.protocol import STATE_COLUMNS, column_bytes, encode
 
@@ -51,8 +50,8 @@ PING, PONG = "bench/ping", "bench/pong"
 
 
 def step_message_size() -> int:
-    domain = Goldmine(RunConfig().spec)
-    codec = StateCodec.of(domain)
+    domain = RunConfig().domain_model.mdp
+    codec = StateCodec(domain.dynamic_classes, domain.object_counts)
     objects = codec.encode({"miner": [(2, 3)] * 3, "gold": [(4, 4)] * 6})
     entry = column_bytes(
         STATE_COLUMNS, trial=[0], episode=[1234], step=[56], evaluation=[0], reward=[81.0], done=[0]

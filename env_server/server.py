@@ -18,11 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from moomdp.bus import Bus
-from moomdp.codec import StateCodec
 from moomdp.component import Participant, RunError
 from moomdp.config import RunConfig
 from moomdp.episode import ACTION_FAULTS, Environments, action_fault, joint_actions
-from moomdp.goldmine import Goldmine
 from moomdp.protocol import (
     ACTION_COLUMNS,
     RUNNING,
@@ -87,28 +85,28 @@ class EnvServer(Participant):
         bus.subscribe(self.keys.actions, self._on_action, stream=True)
 
     def configure(self, config: RunConfig) -> None:
-        domain = Goldmine(config.spec)
+        domain = config.domain_model
         self.agents = config.agent_ids
         self.action_range = {r.id: r.n_actions for r in config.roles}
         self.publish_joint = any(r.observes_joint for r in config.roles)
         self.observes_joint = config.observes_joint  # per slot
-        self.codec = StateCodec.of(domain)
         self.envs = Environments(
-            domain, self.codec, config.seed, config.first_trial, config.slots, config.trials
+            domain, config.gamma, config.seed, config.first_trial, config.slots, config.trials
         )
-        # agent a's action u moves miner agent_miner[a, u] by agent_move[a, u]
+        # node a's action u is action agent_move[a, u] of agent agent_of[a, u]
         width = max(r.n_actions for r in config.roles)
-        self.agent_miner = np.zeros((len(config.roles), width), np.int64)
+        self.agent_of = np.zeros((len(config.roles), width), np.int64)
         self.agent_move = np.zeros((len(config.roles), width), np.int64)
         for a, role in enumerate(config.roles):
             for u in range(role.n_actions):
-                self.agent_miner[a, u], self.agent_move[a, u] = role.moves(u)
+                self.agent_of[a, u], self.agent_move[a, u] = role.moves(u)
         # buffers of a tick: the agents' actions, the joint actions, the entries that ended
         self.reply_actions = np.zeros((len(config.roles), config.slots), np.uint8)
-        self.joint = np.zeros((config.slots, config.spec.miners), np.int64)
+        n_agents = len(domain.agents)
+        self.joint = np.zeros((config.slots, n_agents), np.int64)
         # per slot, the joint action that led to its current state: what a learner over
         # joint actions (MAQL) learns from, sent with the state
-        self.last_joint = np.zeros((config.slots, config.spec.miners), np.uint8)
+        self.last_joint = np.zeros((config.slots, n_agents), np.uint8)
         self.ended = np.zeros(config.slots, np.int64)
 
     def new_trial(self, trial: int) -> TrialHandle:
@@ -210,7 +208,7 @@ class EnvServer(Participant):
         replies = [self.replies[a] for a in self.agents]
         joint, ended = self.joint[:n], self.ended[:n]
         n_ended = joint_actions(
-            self.reply_actions[:, :n], slots, e.done, self.agent_miner, self.agent_move, joint, ended
+            self.reply_actions[:, :n], slots, e.done, self.agent_of, self.agent_move, joint, ended
         )
         if self.publish_joint:
             running = np.flatnonzero(e.done[slots] == RUNNING)

@@ -21,25 +21,26 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from moomdp import dooq, mt19937, qlearning
-from moomdp.algorithms import ALPHA, roles
+from moomdp.algorithms import ALPHA, DOOQ_RULE, roles
 from moomdp.codec import StateCodec
 from moomdp.compiled import kernel
 from moomdp.config import RunConfig
-from moomdp.goldmine import Goldmine
 from moomdp.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
 from moomdp.qtable import EMPTY, QTable, add, find
 from moomdp.seeding import generator
-
-KEY_CLASSES = ("miner", "gold")
 
 # columns of LearningAgent.track: the last (episode, step) observed, the (s̃, a) still
 # to learn from (PREV_ROW EMPTY: none), and the last tick with an entry of the trial (a
 # second entry in one tick is a duplicate)
 EPISODE, STEP, PREV_ROW, PREV_ACTION, SEEN = range(5)
-# the classes κ abstracts (ints[ABSTRACTED]), as bits
-ABSTRACT_MINERS, ABSTRACT_GOLD = 1, 2
-KAPPA_BITS = {"miner": ABSTRACT_MINERS, "gold": ABSTRACT_GOLD}
-ABSTRACTED = 10
+# LearningAgent.ints, what the kernels read of the learner: its update rule, the column
+# of its own object, the range of the action it sends, its agent's place value in a
+# joint action's index and that index's radix (MAQL), whether its rows are sparse, and
+# the actions per row
+RULE, VIEW, N_MOVES, PLACE, RADIX, SPARSE, N_TABLE = range(7)
+# LearningAgent.layout, one row per class in key order: its first and past-last
+# columns among all the objects, and whether κ abstracts it
+START, END, ABSTRACT = range(3)
 # what check_entries returns for a bad entry, as (index + 1) * len(FAULTS) + fault
 FAULTS = (
     "",
@@ -47,11 +48,10 @@ FAULTS = (
     "duplicate trial",
     "bad state entry",
     "step out of sequence",
-    "bad miner objects",
-    "bad gold objects",
+    "bad objects",
 )
-N_FAULTS = len(FAULTS)
-DOOQ_RULE, Q_RULE = 0, 1
+N_FAULTS, BAD_OBJECTS = len(FAULTS), 5
+OPTIMISTIC, Q_LEARNING = 0, 1
 NO_JOINT = np.zeros((0, 0), np.uint8)  # the joint actions of a learner that takes none
 CODE = np.dtype(np.uint16)
 """The object codes the kernels take: every class as two bytes, wide enough for every
@@ -59,8 +59,9 @@ size a configuration accepts, so the kernels compiled ahead of time serve them a
 
 
 class Entries(NamedTuple):
-    """A tick's entries, one per trial, as the state message's columns: ``miners`` and
-    ``gold`` are (n, count) codes of dtype :data:`CODE`."""
+    """A tick's entries, one per trial, as the state message's columns: ``objects`` is
+    (n, objects) codes of dtype :data:`CODE`, every class's objects, class after class
+    in the domain's order."""
 
     trials: np.ndarray
     episode: np.ndarray
@@ -68,8 +69,13 @@ class Entries(NamedTuple):
     evaluation: np.ndarray
     reward: np.ndarray
     done: np.ndarray
-    miners: np.ndarray
-    gold: np.ndarray
+    objects: np.ndarray
+
+
+def objects(codec: StateCodec, arrays: Mapping[str, np.ndarray]) -> np.ndarray:
+    """The (n, objects) :data:`CODE` array the kernels take, from each class's (n, count)
+    codes as a state message carries them."""
+    return np.concatenate([arrays[name] for name in codec.counts], axis=1, dtype=CODE)
 
 
 class LearningAgent:
@@ -79,47 +85,44 @@ class LearningAgent:
 
     def __init__(self, config: RunConfig, agent_id: str, algorithm: str | None = None) -> None:
         algorithm = algorithm or config.algorithms[0]
-        place = config.agent_ids.index(agent_id)
-        role = roles(algorithm, config.spec)[place]
-        spec = config.spec
-        codec = self.codec(config)
+        domain = config.domain_model
+        role = roles(algorithm, domain)[config.agent_ids.index(agent_id)]
+        self.codec = codec = domain.codec()
         self.agent_id, self.algorithm, self.seed = agent_id, algorithm, config.seed
         self.first_trial = config.first_trial
         # on the wire the a-th algorithm's trial i is first_trial + a * trials + i
         self.first = config.first_trial + config.algorithms.index(algorithm) * config.trials
         slots = config.trials
         self.observes_joint = joint = role.observes_joint
-        table_actions = spec.n_actions**spec.miners if joint else role.n_actions
+        n_agents, radix = len(domain.agents), len(domain.agents[0].actions)  # MAQL: agents alike
+        table_actions = radix**n_agents if joint else role.n_actions
+        counts = [codec.counts[c.name] for c in domain.classes]
         # MAQL's rows are sparse: a state sees a handful of its 125 joint actions
-        self.table = QTable(spec.miners + spec.gold, table_actions, slots, sparse=joint)
+        self.table = QTable(sum(counts), table_actions, slots, sparse=joint)
         self.mt, self.pos = mt19937.streams(slots)
         self.track = np.zeros((slots, 5), np.int64)
         self.released = np.zeros(slots, np.bool_)
-        abstracted = sum(bit for name, bit in KAPPA_BITS.items() if name in role.abstracted)
-        self.ints = np.array(
-            [
-                DOOQ_RULE if algorithm in ("dooq", "dql") else Q_RULE,
-                role.view,
-                spec.miners,
-                role.n_actions,  # the range of the action it sends
-                spec.n_actions ** (spec.miners - 1 - role.view) if joint else 1,  # its place in u
-                spec.n_actions if joint else 0,  # the radix of a joint action's index
-                *(len(codec.values[name]) for name in KEY_CLASSES),  # the codes of each class
-                joint,  # the table is sparse
-                table_actions,
-                abstracted,
-            ],
+        ints = {
+            RULE: OPTIMISTIC if algorithm in DOOQ_RULE else Q_LEARNING,
+            VIEW: role.view,
+            N_MOVES: role.n_actions,
+            PLACE: radix ** (n_agents - 1 - role.agents[0]) if joint else 1,
+            RADIX: radix if joint else 0,
+            SPARSE: joint,
+            N_TABLE: table_actions,
+        }
+        self.ints = np.array([ints[i] for i in range(len(ints))], np.int64)
+        ends = np.cumsum(counts)
+        self.layout = np.array(
+            [(end - n, end, c.name in role.abstracted) for c, n, end in zip(domain.classes, counts, ends)],
             np.int64,
-        )
+        ).reshape(-1, 3)
+        self.limits = np.repeat([len(codec.values[c.name]) for c in domain.classes], counts).astype(np.int64)
+        self.class_of_column = np.repeat([c.name for c in domain.classes], counts).tolist()
         self.floats = np.array([config.gamma, ALPHA, config.epsilon])
         self.ticks = 0
         for slot in range(slots):
             self.start(slot)
-
-    @staticmethod
-    def codec(config: RunConfig) -> StateCodec:
-        """The codec of the objects an agent of ``config`` receives."""
-        return StateCodec.of(Goldmine(config.spec))
 
     def start(self, slot: int) -> None:
         """A fresh trial in ``slot``: empty table, generator (seed, trial, agent)."""
@@ -139,8 +142,16 @@ class LearningAgent:
         they can): one that is not the next one of a known trial of this agent. Changes
         nothing but what makes a second entry of a trial in the tick a duplicate."""
         self.ticks += 1
-        fault = check_entries(*entries, mine, self.first, self.ticks, self.released, self.track, self.ints)
-        return FAULTS[fault % N_FAULTS]
+        fault = check_entries(*entries, mine, self.first, self.ticks, self.released, self.track, self.limits)
+        return self._fault(fault, entries)
+
+    def _fault(self, fault: int, entries: Entries) -> str:
+        """What a kernel's fault code says, naming the class of a bad object."""
+        if fault % N_FAULTS != BAD_OBJECTS:
+            return FAULTS[fault % N_FAULTS]
+        row = entries.objects[fault // N_FAULTS - 1]
+        column = int(np.flatnonzero(row >= self.limits)[0])
+        return f"bad {self.class_of_column[column]} objects"
 
     def learn(
         self,
@@ -153,11 +164,11 @@ class LearningAgent:
         """After :meth:`check` passed them: learn from the last transition of each
         entry at ``mine`` and write its action (``NO_ACTION`` once the episode is over)
         and its trial's Q-table size at the same positions of ``actions`` and
-        ``sizes``. ``joint`` is the (len(mine), miners) u_{k-1} of a MAQL learner."""
+        ``sizes``. ``joint`` is the (len(mine), agents) u_{k-1} of a MAQL learner."""
         self.table.reserve(len(mine))
         learn_entries(
             *entries, mine, NO_JOINT if joint is None else joint, self.first, self.track, self.mt, self.pos,
-            *self.table.arrays(), self.ints, self.floats, actions, sizes,
+            *self.table.arrays(), self.ints, self.layout, self.floats, actions, sizes,
         )  # fmt: skip
 
     def observe(
@@ -180,15 +191,15 @@ class LearningAgent:
         fault = observe_entries(
             *entries, mine, NO_JOINT if joint is None else joint,
             self.first, self.ticks, self.released, self.track, self.mt, self.pos,
-            *self.table.arrays(), self.ints, self.floats, actions, sizes,
+            *self.table.arrays(), self.limits, self.ints, self.layout, self.floats, actions, sizes,
         )  # fmt: skip
-        return FAULTS[fault % N_FAULTS]
+        return self._fault(fault, entries)
 
     def key(self, objects: Mapping[str, Sequence[int]]) -> tuple[int, ...]:
         """κ(s, z) of one state in codes, as the codes its rows are stored under."""
         key = np.empty(self.table.keys.shape[1], np.int32)
-        miners, gold = (np.fromiter(objects[name], np.int64).reshape(1, -1) for name in KEY_CLASSES)
-        kappa(miners, gold, 0, self.ints[1], self.ints[2], self.ints[ABSTRACTED], key)
+        row = np.array([[code for name in self.codec.counts for code in objects[name]]], CODE)
+        kappa(row, 0, self.ints[VIEW], self.layout, key)
         return tuple(key.tolist())
 
     def value(self, slot: int, key: tuple[int, ...], action: int) -> float:
@@ -213,28 +224,25 @@ class LearningAgent:
 
 
 # The kernels index 2-D arrays element by element and never take a row view such as
-# miners[i]: each view costs two atomic reference count updates, which were a quarter
+# objects[i]: each view costs two atomic reference count updates, which were a quarter
 # of an agent's time.
 
 
 @kernel(inline=True)
-def kappa(
-    miners: np.ndarray, gold: np.ndarray, i: int, view: int, m: int, abstracted: int, key: np.ndarray
-) -> None:
-    """κ(s, z) of entry ``i`` into ``key``: miner ``view`` (the agent's own), the other
-    ``m - 1``, then the gold; a class ``abstracted`` away is a multiset (sorted codes)."""
-    key[0] = miners[i, view]
+def kappa(objects: np.ndarray, i: int, view: int, layout: np.ndarray, key: np.ndarray) -> None:
+    """κ(s, z) of entry ``i`` into ``key``: the agent's own object (column ``view``),
+    then every class's objects in order without it; a class ``layout`` marks
+    abstracted is a multiset (sorted codes)."""
+    key[0] = objects[i, view]
     j = 1
-    for o in range(m):
-        if o != view:
-            key[j] = miners[i, o]
-            j += 1
-    for o in range(gold.shape[1]):
-        key[m + o] = gold[i, o]
-    if abstracted & ABSTRACT_MINERS:
-        _sort(key, 1, m)
-    if abstracted & ABSTRACT_GOLD:
-        _sort(key, m, len(key))
+    for c in range(layout.shape[0]):
+        lo = j
+        for o in range(layout[c, START], layout[c, END]):
+            if o != view:
+                key[j] = objects[i, o]
+                j += 1
+        if layout[c, ABSTRACT]:
+            _sort(key, lo, j)
 
 
 @kernel(inline=True)
@@ -251,7 +259,7 @@ def _sort(key: np.ndarray, lo: int, hi: int) -> None:
 
 @kernel
 def check_entries(
-    trials, episode, step, evaluation, reward, done, miners, gold, mine, first, tick, released, track, ints
+    trials, episode, step, evaluation, reward, done, objects, mine, first, tick, released, track, limits
 ):  # fmt: skip
     """See :meth:`LearningAgent.check`. Returns 0, or the first bad entry as
     ``(i + 1) * len(FAULTS) + fault``."""
@@ -273,58 +281,55 @@ def check_entries(
             in_sequence = episode[i] == track[s, EPISODE] and step[i] == track[s, STEP] + 1
         if not in_sequence:
             return (i + 1) * n_faults + 4
-        for o in range(miners.shape[1]):
-            if miners[i, o] >= ints[6]:
-                return (i + 1) * n_faults + 5
-        for o in range(gold.shape[1]):
-            if gold[i, o] >= ints[7]:
-                return (i + 1) * n_faults + 6
+        for o in range(objects.shape[1]):
+            if objects[i, o] >= limits[o]:
+                return (i + 1) * n_faults + BAD_OBJECTS
     return 0
 
 
 @kernel
 def observe_entries(
-    trials, episode, step, evaluation, reward, done, miners, gold, mine, joint,
+    trials, episode, step, evaluation, reward, done, objects, mine, joint,
     first, tick, released, track, mt, pos,
     keys, owner, q, best, policy, index, counts, free, entries,
     head, links, values, free_entries,
-    ints, floats, actions, sizes,
+    limits, ints, layout, floats, actions, sizes,
 ):  # fmt: skip
     """:func:`check_entries`, then :func:`learn_entries` if it passed; see
     :meth:`LearningAgent.observe`."""
     fault = check_entries(
-        trials, episode, step, evaluation, reward, done, miners, gold, mine,
-        first, tick, released, track, ints,
+        trials, episode, step, evaluation, reward, done, objects, mine,
+        first, tick, released, track, limits,
     )  # fmt: skip
     if fault == 0:
         learn_entries(
-            trials, episode, step, evaluation, reward, done, miners, gold, mine, joint,
+            trials, episode, step, evaluation, reward, done, objects, mine, joint,
             first, track, mt, pos,
             keys, owner, q, best, policy, index, counts, free, entries,
             head, links, values, free_entries,
-            ints, floats, actions, sizes,
+            ints, layout, floats, actions, sizes,
         )  # fmt: skip
     return fault
 
 
 @kernel
 def learn_entries(
-    trials, episode, step, evaluation, reward, done, miners, gold, mine, joint,
+    trials, episode, step, evaluation, reward, done, objects, mine, joint,
     first, track, mt, pos,
     keys, owner, q, best, policy, index, counts, free, entries,
     head, links, values, free_entries,
-    ints, floats, actions, sizes,
+    ints, layout, floats, actions, sizes,
 ):  # fmt: skip
     """See :meth:`LearningAgent.learn`; ``joint[j]`` belongs to entry ``mine[j]``."""
-    rule, view, m, n_moves, place, radix, sparse, n_table, abstracted = (
-        ints[0], ints[1], ints[2], ints[3], ints[4], ints[5], ints[8], ints[9], ints[ABSTRACTED]
+    rule, view, n_moves, place, radix, sparse, n_table = (
+        ints[RULE], ints[VIEW], ints[N_MOVES], ints[PLACE], ints[RADIX], ints[SPARSE], ints[N_TABLE]
     )  # fmt: skip
     gamma, alpha, epsilon = floats[0], floats[1], floats[2]
     key = np.empty(keys.shape[1], np.int32)
     for j in range(len(mine)):
         i = mine[j]
         s = np.int64(trials[i]) - first
-        kappa(miners, gold, i, view, m, abstracted, key)
+        kappa(objects, i, view, layout, key)
         learning = evaluation[i] == 0
         if step[i] == 0:
             track[s, PREV_ROW] = EMPTY
@@ -350,7 +355,7 @@ def learn_entries(
             following = row
             if done[i] == TRUNCATED:
                 following = find(index, keys, owner, s, key)
-            if rule == DOOQ_RULE:
+            if rule == OPTIMISTIC:
                 target = reward[i]
                 if following != EMPTY:
                     target += gamma * best[following]
@@ -371,7 +376,7 @@ def learn_entries(
         if done[i] != RUNNING:
             actions[i] = NO_ACTION
         else:
-            if rule == DOOQ_RULE:
+            if rule == OPTIMISTIC:
                 action = dooq.act(policy, row, learning, epsilon, n_moves, mt, pos, s)
             elif sparse:
                 action = qlearning.sparse_act(

@@ -11,7 +11,6 @@ from pathlib import Path
 
 from moomdp.algorithms import ALGORITHMS, SHARE_NODES
 from moomdp.config import RUN_ID, ConfigError, RunConfig
-from moomdp.goldmine import PRESETS
 
 EXPERIMENT_FLAGS = {
     # flag: (RunConfig field, type, help)
@@ -29,10 +28,7 @@ EXPERIMENT_FLAGS = {
     "--learn-cap": ("learn_cap", int, "step cap of a learning episode (0: none)"),
     "--seed": ("seed", int, "run seed"),
     "--first-trial": ("first_trial", int, "number of the first trial"),
-    "--preset": ("preset", str, f"Goldmine map: {', '.join(PRESETS)}"),
-    "--grid": ("grid", int, "side of the square grid"),
-    "--miners": ("miners", int, "miners, one agent node each"),
-    "--gold": ("gold", int, "gold pieces"),
+    "--domain": ("domain", str, "the registered domain (moomdp domains lists them)"),
     "--parallel-trials": ("parallel_trials", int, "trials stepped together (0: all); results do not change"),
     "--checkpoint-every": (
         "checkpoint_every",
@@ -41,7 +37,14 @@ EXPERIMENT_FLAGS = {
     ),
     "--time-limit": ("time_limit", float, "seconds per trial before it stops early (0: none)"),
 }
-CHOICES = {"--preset": PRESETS}  # --algorithm takes lists: RunConfig checks it
+DOMAIN_ALIASES = {
+    # flag: (Goldmine's parameter, type, help)
+    "--preset": ("preset", str, "Goldmine's map: paper or bracis2016"),
+    "--grid": ("grid", int, "Goldmine's grid side"),
+    "--miners": ("miners", int, "Goldmine's miners, one agent node each"),
+    "--gold": ("gold", int, "Goldmine's gold pieces"),
+}
+"""Short flags for Goldmine's parameters: ``--grid 7`` is ``--domain-arg grid=7``."""
 DEFAULT_OUT = "moomdp-out"
 ROUTER_CLOSE_GRACE = 3.0
 """Seconds a stopping router waits for its Zenoh session to close before it exits."""
@@ -54,10 +57,18 @@ def _add_experiment(p: argparse.ArgumentParser) -> None:
             flag,
             dest=name,
             type=typ,
-            choices=CHOICES.get(flag),
             default=getattr(defaults, name),
             help=f"{help_} (default: %(default)s)",
         )
+    p.add_argument(
+        "--domain-arg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a parameter of the domain, repeatable (moomdp domains lists them)",
+    )
+    for flag, (name, typ, help_) in DOMAIN_ALIASES.items():
+        p.add_argument(flag, dest=f"alias_{name}", type=typ, help=f"{help_}: --domain-arg {name}=VALUE")
     p.add_argument(
         "--out", type=Path, default=Path(DEFAULT_OUT), help="output directory (default: %(default)s)"
     )
@@ -193,12 +204,31 @@ def parser() -> argparse.ArgumentParser:
 
 
 def config_from_args(args: argparse.Namespace) -> RunConfig:
-    return RunConfig(**{name: getattr(args, name) for name, *_ in EXPERIMENT_FLAGS.values()})
+    """The run configuration that the flags give.
+
+    Raises:
+        ConfigError: a flag's value, or the configuration, cannot run.
+    """
+    domain_args: dict[str, str] = {}
+    for item in args.domain_arg:
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise ConfigError(f"--domain-arg {item!r} is not KEY=VALUE")
+        domain_args[key] = value
+    for flag, (name, *_) in DOMAIN_ALIASES.items():
+        value = getattr(args, f"alias_{name}")
+        if value is not None:
+            if args.domain != "goldmine":
+                raise ConfigError(f"{flag} is Goldmine's; for domain {args.domain} use --domain-arg")
+            domain_args[name] = value
+    fields = {name: getattr(args, name) for name, *_ in EXPERIMENT_FLAGS.values()}
+    return RunConfig(**fields, domain_args=domain_args)
 
 
 def config_flags(config: RunConfig) -> list[str]:
     """The command-line flags that give ``config`` (the inverse of config_from_args)."""
-    return [a for flag, (name, *_) in EXPERIMENT_FLAGS.items() for a in (flag, str(getattr(config, name)))]
+    flags = [a for flag, (name, *_) in EXPERIMENT_FLAGS.items() for a in (flag, str(getattr(config, name)))]
+    return flags + [a for k, v in config.domain_args.items() for a in ("--domain-arg", f"{k}={v}")]
 
 
 def _spin(args: argparse.Namespace) -> float | None:

@@ -13,15 +13,11 @@ the attribute tuples, so multisets (sorted codes) mean what they did.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from moomdp.formalism import ObjectClass
 from moomdp.protocol import ProtocolError
-
-if TYPE_CHECKING:
-    from moomdp.goldmine import Goldmine
 
 
 class StateCodec:
@@ -33,11 +29,6 @@ class StateCodec:
         self.counts = {name: counts[name] for name in self.values}
         self.wide = {name: len(vs) > 256 for name, vs in self.values.items()}
         self.dtype = {name: np.dtype("<u2" if wide else "u1") for name, wide in self.wide.items()}
-
-    @classmethod
-    def of(cls, domain: Goldmine) -> StateCodec:
-        """The codec of ``domain``'s dynamic objects, which is what a state message carries."""
-        return cls(domain.dynamic_classes, domain.object_counts)
 
     def code(self, state: Mapping[str, Sequence[Sequence[int]]]) -> dict[str, list[int]]:
         """A concrete state (attribute values per object) as codes."""

@@ -50,12 +50,11 @@ _ro_u1, _ro_grid = array("u1", readonly=True), array("u1", 2, readonly=True)
 _codes = array("u2", 2, readonly=True)  # objects as agent.CODE, whatever a class's width on the wire
 _index, _keys, _owner, _free = array("i4"), array("i2", 2), array("i4"), array("i4")
 # a tick's entries (agent.Entries) as they come from a message, and one agent's positions in them
-_entries = (_column, _column, _column, _ro_u1, array("f8", readonly=True), _ro_u1, _codes, _codes)
+_entries = (_column, _column, _column, _ro_u1, array("f8", readonly=True), _ro_u1, _codes)
 _mine = array("i8", readonly=True)
 
 _track, _generators = array("i8", 2), (array("u4", 2), array("i8"))  # agent.track; mt19937.streams
-# QTable.arrays(), then the agent's ints and floats, and the actions and sizes it writes
-_learner = (
+_table = (  # QTable.arrays()
     _keys,
     _owner,
     array("f8", 2),
@@ -69,17 +68,18 @@ _learner = (
     array("i4", 2),
     array("f8"),
     array("i4"),
-    array("i8"),
-    array("f8"),
-    array("u1"),
-    array("u4"),
 )
+_limits = array("i8")  # agent.limits
+# the agent's ints, layout and floats, and the actions and sizes it writes
+_learner = (array("i8"), array("i8", 2), array("f8"), array("u1"), array("u4"))
 
 EXPORTS: dict[str, tuple[Arg | None, tuple[Arg, ...]]] = {
-    "agent.check_entries": (INT, (*_entries, _mine, INT, INT, array("b1"), _track, array("i8"))),
-    "agent.learn_entries": (VOID, (*_entries, _mine, _ro_grid, INT, _track, *_generators, *_learner)),
+    "agent.check_entries": (INT, (*_entries, _mine, INT, INT, array("b1"), _track, _limits)),
+    "agent.learn_entries": (VOID, (
+        *_entries, _mine, _ro_grid, INT, _track, *_generators, *_table, *_learner,
+    )),
     "agent.observe_entries": (INT, (
-        *_entries, _mine, _ro_grid, INT, INT, array("b1"), _track, *_generators, *_learner,
+        *_entries, _mine, _ro_grid, INT, INT, array("b1"), _track, *_generators, *_table, _limits, *_learner,
     )),
     "qtable.rehash": (INT, (_index, _keys, _owner, INT)),
     "qtable.free_chains": (VOID, (array("i4"), array("i4", 2), array("i8"), array("i4"), array("i8"))),
@@ -100,8 +100,8 @@ _decorated = False
 def source_digest() -> int:
     """A 63-bit digest of the core's sources, which the kernels are compiled from."""
     digest = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.glob("*.py")):
-        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    for path in sorted(Path(__file__).parent.rglob("*.py")):
+        digest.update(str(path.relative_to(Path(__file__).parent)).encode() + b"\0" + path.read_bytes())
     return int.from_bytes(digest.digest()[:8], "little") >> 1
 
 

@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
 import numpy as np
 
-from moomdp.algorithms import ALGORITHMS, MAX_JOINT_ACTIONS, SHARE_NODES, Role, roles
-from moomdp.goldmine import PRESETS, GoldmineSpec
+from moomdp import domains
+from moomdp.algorithms import ALGORITHMS, SHARE_NODES, Role, roles, unsupported
+from moomdp.domain import Domain
 from moomdp.protocol import NO_ACTION
 
 RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
@@ -32,7 +33,7 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class RunConfig:
-    """One experiment: an algorithm on Goldmine, for some trials and episodes."""
+    """One experiment: an algorithm on a domain, for some trials and episodes."""
 
     run_id: str = "goldmine"
     """Names the run's key space ``moomdp/<run_id>/**``; must match on every component."""
@@ -55,14 +56,11 @@ class RunConfig:
     """Step cap of a learning episode (0: none, as in the paper)."""
     seed: int = 0
     """Run seed; every generator derives from (seed, trial, component)."""
-    preset: str = "paper"
-    """Goldmine map: ``paper`` (4 inner walls, 5 actions) or ``bracis2016``."""
-    grid: int = 5
-    """Side of the square grid (the preset's inner walls stay where they are)."""
-    miners: int = 3
-    """Miners, hence agents."""
-    gold: int = 6
-    """Gold pieces."""
+    domain: str = "goldmine"
+    """The registered domain (:mod:`moomdp.domains`)."""
+    domain_args: dict[str, Any] = field(default_factory=dict)
+    """The domain's parameters (its ``Params`` fields); those not given take their
+    defaults, and the configuration records every one."""
     parallel_trials: int = 0
     """Trials stepped together in one message (0: all); never changes the results."""
     checkpoint_every: int = 0
@@ -85,18 +83,14 @@ class RunConfig:
             (
                 len(set(self.algorithms)) == len(self.algorithms)
                 and (len(self.algorithms) == 1 or all(a in SHARE_NODES for a in self.algorithms)),
-                f"only {', '.join(SHARE_NODES)} share a run (their nodes are alike: one per miner)",
+                f"only {', '.join(SHARE_NODES)} share a run (their nodes are alike: one per agent)",
             ),
-            (self.preset in PRESETS, f"preset must be one of {', '.join(PRESETS)}"),
             (1 <= self.trials <= MAX_TRIALS, f"trials must be between 1 and {MAX_TRIALS:,}"),
             (self.first_trial >= 0, "first-trial must be non-negative"),
             (
                 self.first_trial + self.trials * len(self.algorithms) <= U32,
                 f"first-trial plus the run's trials must stay below {U32:,} (32-bit trial numbers)",
             ),
-            (5 <= self.grid <= 64, "grid must be between 5 and 64"),
-            (1 <= self.miners <= 64, "miners must be between 1 and 64"),
-            (1 <= self.gold <= 1024, "gold must be between 1 and 1024"),
             (1 <= self.episodes <= MAX_EPISODES, f"episodes must be between 1 and {MAX_EPISODES:,}"),
             (self.eval_every >= 1, "eval-every must be at least 1"),
             (1 <= self.eval_cap < U32, f"eval-cap must be between 1 and {U32 - 1:,}"),
@@ -111,24 +105,24 @@ class RunConfig:
         for ok, message in checks:
             if not ok:
                 raise ConfigError(message)
-        if "maql" in self.algorithms and self.spec.n_actions**self.miners > MAX_JOINT_ACTIONS:
-            raise ConfigError(
-                f"maql on {self.miners} miners has {self.spec.n_actions**self.miners:,} joint actions "
-                f"per state; at most {MAX_JOINT_ACTIONS:,}"
-            )
+        if not isinstance(self.domain_args, dict):
+            raise ConfigError("domain-args must be a map of parameter names to values")
+        try:
+            params = domains.params(self.domain, self.domain_args)
+        except domains.DomainError as exc:
+            raise ConfigError(str(exc)) from None
+        object.__setattr__(self, "domain_args", dataclasses.asdict(params))
+        for algorithm in self.algorithms:
+            why = unsupported(algorithm, self.domain_model)
+            if why:
+                raise ConfigError(why)
         if max(r.n_actions for r in self.roles) >= NO_ACTION:
-            raise ConfigError(f"{self.algorithm} on {self.miners} miners has too many actions for one byte")
+            raise ConfigError(f"{self.algorithm} on {self.domain} has too many actions for one byte")
 
     @cached_property
-    def spec(self) -> GoldmineSpec:
-        return dataclasses.replace(
-            GoldmineSpec.preset(self.preset),
-            width=self.grid,
-            height=self.grid,
-            miners=self.miners,
-            gold=self.gold,
-            gamma=self.gamma,
-        )
+    def domain_model(self) -> Domain:
+        """The domain of the run, built from its parameters."""
+        return domains.make(self.domain, self.domain_args, self.gamma)
 
     @cached_property
     def algorithms(self) -> tuple[str, ...]:
@@ -167,14 +161,14 @@ class RunConfig:
         that share a run have the same nodes), receiving the joint action if any of
         the algorithms learns from it."""
         joint = bool(self.observes_joint.any())
-        nodes = roles(self.algorithms[0], self.spec)
+        nodes = roles(self.algorithms[0], self.domain_model)
         return tuple(dataclasses.replace(r, observes_joint=joint) for r in nodes)
 
     @cached_property
     def observes_joint(self) -> np.ndarray:
         """Per trial on the wire (minus first_trial), whether its algorithm learns from
         the joint action: the only trials whose joint actions go to the agent nodes."""
-        joint = [roles(a, self.spec)[0].observes_joint for a in self.algorithms]
+        joint = [roles(a, self.domain_model)[0].observes_joint for a in self.algorithms]
         return np.repeat(np.array(joint, np.bool_), self.trials)
 
     @cached_property
@@ -194,7 +188,7 @@ class RunConfig:
         if unknown:
             raise ConfigError(f"unknown configuration fields: {', '.join(sorted(map(str, unknown)))}")
         for name, value in data.items():
-            want = {"str": str, "int": int, "float": (int, float)}[fields[name].type]
+            want = {"str": str, "int": int, "float": (int, float), "dict[str, Any]": dict}[fields[name].type]
             if not isinstance(value, want) or isinstance(value, bool):
                 raise ConfigError(f"configuration field {name} has the wrong type")
         return cls(**data)

@@ -8,11 +8,8 @@ import random
 
 import numpy as np
 
-from moomdp import goldmine_codes
-from moomdp.codec import StateCodec
 from moomdp.compiled import kernel
-from moomdp.goldmine import Goldmine
-from moomdp.goldmine_codes import DOES_NOT_ACT, CodedGoldmine
+from moomdp.domain import DOES_NOT_ACT, Domain
 from moomdp.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
 from moomdp.seeding import generator
 
@@ -21,20 +18,24 @@ class Environments:
     """The trials ``first, first + 1, ...`` of a run, one slot each; slot s is trial
     ``first + s % period`` of its algorithm (``period``: the trials of each).
 
-    A trial's generator ``(seed, trial, "env")`` draws the base state first, then one
-    permutation per episode, so the states depend only on the episode sequence.
+    A trial's generator ``(seed, trial, "env")`` draws the base state first, then each
+    episode's start and whatever the domain draws while it runs (nature's moves, rules
+    with probability below 1), so the states depend only on the episode sequence.
+
+    The transition is the domain's compiled one when it has one, else its ``step`` on
+    the decoded state of each trial.
     """
 
     def __init__(
-        self, domain: Goldmine, codec: StateCodec, seed: int, first: int, slots: int, period: int
+        self, domain: Domain, gamma: float, seed: int, first: int, slots: int, period: int
     ) -> None:
-        self.domain, self.codec, self.seed, self.first, self.period = domain, codec, seed, first, period
-        self.dynamics = CodedGoldmine(domain, codec)
-        self.gamma = domain.spec.gamma
+        self.domain, self.gamma, self.seed, self.first, self.period = domain, gamma, seed, first, period
+        self.codec = codec = domain.codec()
+        self.dynamics = domain.coded(codec)
         self.rngs: list[random.Random | None] = [None] * slots
-        self.base: list[dict[str, list[int]] | None] = [None] * slots
-        self.miners = np.zeros((slots, domain.spec.miners), codec.dtype["miner"])  # as on the wire
-        self.gold = np.zeros((slots, domain.spec.gold), codec.dtype["gold"])
+        self.base: list[dict | None] = [None] * slots
+        # each class's objects as on the wire, per slot
+        self.objects = {name: np.zeros((slots, n), codec.dtype[name]) for name, n in codec.counts.items()}
         self.episode = np.full(slots, -1, np.int64)
         self.step = np.zeros(slots, np.int64)
         self.cap = np.zeros(slots, np.int64)
@@ -47,12 +48,14 @@ class Environments:
         self.out_u4 = np.zeros((3, slots), np.uint32)
         self.out_u1 = np.zeros((2, slots), np.uint8)
         self.out_reward = np.zeros(slots)
-        self.out_miners, self.out_gold = np.zeros_like(self.miners), np.zeros_like(self.gold)
+        # a tick's transitions: each entry's reward and whether it ended in a terminal state
+        self.step_reward = np.zeros(slots)
+        self.step_terminal = np.zeros(slots, np.bool_)
 
     def new_trial(self, slot: int) -> None:
         """Draw trial ``slot``'s base state from its fresh generator."""
         rng = self.rngs[slot] = generator(self.seed, self.first + slot % self.period, "env")
-        self.base[slot] = self.codec.code(self.domain.base_state(rng))
+        self.base[slot] = self.domain.base_state(rng)
         self.episode[slot], self.done[slot] = -1, TERMINAL
 
     def start(self, slot: int, episode: int, evaluation: bool, cap: int) -> None:
@@ -61,12 +64,20 @@ class Environments:
             raise ValueError(
                 f"trial {self.first + slot}: episode {episode} does not follow {self.episode[slot]}"
             )
-        state = self.domain.episode_start(self.base[slot], self.rngs[slot])
-        self.miners[slot], self.gold[slot] = state["miner"], state["gold"]
+        self._store(slot, self.domain.episode_start(self.base[slot], self.rngs[slot]))
         self.episode[slot], self.evaluation[slot], self.cap[slot] = episode, evaluation, cap
         self.step[slot] = 0
         self.reward[slot] = self.ret[slot] = self.discounted[slot] = 0.0
         self.done[slot] = RUNNING
+
+    def _store(self, slot: int, state: dict) -> None:
+        for name, codes in self.codec.code(state).items():
+            self.objects[name][slot] = codes
+
+    def state(self, slot: int) -> dict:
+        """Trial ``slot``'s current state, decoded (attribute lists)."""
+        decoded = self.codec.attributes({name: a[slot].tolist() for name, a in self.objects.items()})
+        return {name: [list(o) for o in objs] for name, objs in decoded.items()}
 
     def snapshot(self, slot: int) -> dict:
         """Between episodes: which one was last, and the generator."""
@@ -81,8 +92,8 @@ class Environments:
         """The state message's columns and objects for the trials ``slots``, in order."""
         n = len(slots)
         gather(
-            slots, self.first, self.episode, self.step, self.evaluation, self.done, self.reward, self.miners,
-            self.gold, self.out_u4, self.out_u1, self.out_reward, self.out_miners, self.out_gold,
+            slots, self.first, self.episode, self.step, self.evaluation, self.done, self.reward,
+            self.out_u4, self.out_u1, self.out_reward,
         )  # fmt: skip
         u4, u1 = self.out_u4[:, :n], self.out_u1[:, :n]
         columns = {
@@ -93,47 +104,70 @@ class Environments:
             "reward": self.out_reward[:n].tobytes(),
             "done": u1[1].tobytes(),
         }
-        return columns, {"miner": self.out_miners[:n].tobytes(), "gold": self.out_gold[:n].tobytes()}
+        return columns, {name: a.take(slots, axis=0).tobytes() for name, a in self.objects.items()}
 
     def act(self, slots: np.ndarray, joint: np.ndarray) -> None:
-        """Apply joint action ``joint[i]`` (a move per miner, or ``DOES_NOT_ACT``) in
+        """Apply joint action ``joint[i]`` (an action per agent, or ``DOES_NOT_ACT``) in
         each trial ``slots[i]`` whose episode is running."""
-        d = self.dynamics
-        act_all(
-            slots, joint, self.miners, self.gold, d.next_cell, d.hits, d.gold_here, d.collected, d.rewards,
-            self.gamma, self.step, self.cap, self.done, self.reward, self.ret, self.discounted,
+        n = len(slots)
+        rewards, terminal = self.step_reward[:n], self.step_terminal[:n]
+        if self.dynamics is not None:
+            self.dynamics.step(slots, joint, self.done, self.objects, rewards, terminal)
+        else:
+            for i, s in enumerate(slots.tolist()):
+                if self.done[s] != RUNNING:
+                    continue
+                state = self.state(s)
+                actions = [None if u == DOES_NOT_ACT else u for u in joint[i].tolist()]
+                rewards[i] = self.domain.step(state, actions, self.rngs[s])
+                terminal[i] = self.domain.terminal(state)
+                self._store(s, state)
+        record(
+            slots, rewards, terminal, self.gamma, self.step, self.cap, self.done, self.reward, self.ret,
+            self.discounted,
         )  # fmt: skip
 
 
 @kernel
-def gather(
-    slots, first, episode, step, evaluation, done, reward, miners, gold,
-    out_u4, out_u1, out_reward, out_miners, out_gold,
-):  # fmt: skip
+def gather(slots, first, episode, step, evaluation, done, reward, out_u4, out_u1, out_reward):  # fmt: skip
     for i in range(len(slots)):
         s = slots[i]
         out_u4[0, i], out_u4[1, i], out_u4[2, i] = s + first, episode[s], step[s]
         out_u1[0, i], out_u1[1, i] = evaluation[s], done[s]
         out_reward[i] = reward[s]
-        for o in range(miners.shape[1]):  # element by element: no row views, see agent.kappa
-            out_miners[i, o] = miners[s, o]
-        for o in range(gold.shape[1]):
-            out_gold[i, o] = gold[s, o]
 
 
 @kernel
-def joint_actions(replies, slots, done, agent_miner, agent_move, joint, ended) -> int:  # fmt: skip
-    """Each running entry's joint action from the agents' action bytes ``replies``
-    (agent, entry): agent ``a``'s action ``u`` moves miner ``agent_miner[a, u]`` by
-    ``agent_move[a, u]``; the others do not act. The entries whose episode is over
-    go to ``ended``, in order; returns how many."""
+def record(slots, rewards, terminal, gamma, step, cap, done, reward, ret, discounted):  # fmt: skip
+    """Count each running entry's step, its reward and returns, and whether it ended."""
+    for i in range(len(slots)):
+        s = slots[i]
+        if done[s] != RUNNING:
+            continue
+        r = rewards[i]
+        discounted[s] += gamma ** np.float64(step[s]) * r
+        ret[s] += r
+        reward[s] = r
+        step[s] += 1
+        if terminal[i]:
+            done[s] = TERMINAL
+        elif cap[s] and step[s] >= cap[s]:
+            done[s] = TRUNCATED
+
+
+@kernel
+def joint_actions(replies, slots, done, agent_of, agent_move, joint, ended) -> int:  # fmt: skip
+    """Each running entry's joint action from the nodes' action bytes ``replies``
+    (node, entry): node ``a``'s action ``u`` is action ``agent_move[a, u]`` of agent
+    ``agent_of[a, u]``; the other agents do not act. The entries whose episode is
+    over go to ``ended``, in order; returns how many."""
     n_ended = 0
     for i in range(len(slots)):
         joint[i, :] = DOES_NOT_ACT
         if done[slots[i]] == RUNNING:
             for a in range(len(replies)):
                 u = replies[a, i]
-                joint[i, agent_miner[a, u]] = agent_move[a, u]
+                joint[i, agent_of[a, u]] = agent_move[a, u]
         else:
             ended[n_ended] = i
             n_ended += 1
@@ -154,23 +188,3 @@ def action_fault(actions, slots, done, limit) -> int:  # fmt: skip
         elif actions[i] != NO_ACTION:
             return 2
     return 0
-
-
-@kernel
-def act_all(
-    slots, joint, miners, gold, next_cell, hits, gold_here, collected, rewards,
-    gamma, step, cap, done, reward, ret, discounted,
-):  # fmt: skip
-    for i in range(len(slots)):
-        s = slots[i]
-        if done[s] != RUNNING:
-            continue
-        r = goldmine_codes.step(miners[s], gold[s], joint[i], next_cell, hits, gold_here, collected, rewards)
-        discounted[s] += gamma ** np.float64(step[s]) * r
-        ret[s] += r
-        reward[s] = r
-        step[s] += 1
-        if goldmine_codes.terminal(gold[s], collected):
-            done[s] = TERMINAL
-        elif cap[s] and step[s] >= cap[s]:
-            done[s] = TRUNCATED

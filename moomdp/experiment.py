@@ -25,9 +25,9 @@ from pathlib import Path
 from moomdp.algorithms import SHARE_NODES
 from moomdp.component import RunError
 from moomdp.config import ConfigError, RunConfig
+from moomdp.domains.goldmine.table2 import table2
 from moomdp.plotting import plot_metric, reference_curves
 from moomdp.results import Row, curves, read_results, write_results
-from moomdp.table2 import table2
 
 CHECKPOINTS = (700, 1700, 5000)
 LONGEST_FIRST = ("dql", "dooq", "maql", "saql")
@@ -255,20 +255,22 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
     """The figures, table2.md and summary.md of a finished experiment."""
     plot_metric(rows, "discounted_return", out / "figure2_discounted_return.png", reference=True)
     plot_metric(rows, "steps", out / "figure3_steps.png", reference=True)
-    spec = base.spec
-    sizes = table2(spec.cells, spec.miners, spec.gold, spec.n_actions)
-    stored = {alg: points[-1][1] for alg, points in curves(rows, "qtable_entries").items()}
-    lines = [
-        f"# Table II: {spec.width}x{spec.height} grid, {spec.miners} miners, {spec.gold} gold, "
-        f"{spec.n_actions} actions",
-        "",
-        "| algorithm | abs(S) | abs(A) | abs(S) x abs(A) | entries stored at the end (mean) |",
-        "|---|---|---|---|---|",
-    ]
-    for alg in algorithms:
-        s, a = sizes[alg]
-        lines.append(f"| {alg} | {s:.2e} | {a} | {s * a:.2e} | {stored.get(alg, float('nan')):,.0f} |")
-    (out / "table2.md").write_text("\n".join(lines) + "\n")
+    goldmine = base.domain == "goldmine"
+    if goldmine:  # Table II counts Goldmine's states
+        spec = base.domain_model.spec
+        sizes = table2(spec.cells, spec.miners, spec.gold, spec.n_actions)
+        stored = {alg: points[-1][1] for alg, points in curves(rows, "qtable_entries").items()}
+        lines = [
+            f"# Table II: {spec.width}x{spec.height} grid, {spec.miners} miners, {spec.gold} gold, "
+            f"{spec.n_actions} actions",
+            "",
+            "| algorithm | abs(S) | abs(A) | abs(S) x abs(A) | entries stored at the end (mean) |",
+            "|---|---|---|---|---|",
+        ]
+        for alg in algorithms:
+            s, a = sizes[alg]
+            lines.append(f"| {alg} | {s:.2e} | {a} | {s * a:.2e} | {stored.get(alg, float('nan')):,.0f} |")
+        (out / "table2.md").write_text("\n".join(lines) + "\n")
 
     ref = reference_curves()
     spent = {alg: [0.0, 0, 0.0] for alg in algorithms}  # seconds, trials, peak RSS
@@ -328,6 +330,6 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
         "|---|---|---|",
     ]
     lines += [f"| {alg} | {usage[alg][0]} | {usage[alg][1]} |" for alg in algorithms]
-    if (spec.width, spec.height, spec.miners, spec.gold) == (5, 5, 3, 6):  # the original's map
+    if goldmine and (spec.width, spec.height, spec.miners, spec.gold) == (5, 5, 3, 6):  # the original's map
         lines += ["", CHECKED]
     (out / "summary.md").write_text("\n".join(lines) + "\n")

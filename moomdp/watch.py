@@ -17,9 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from moomdp.bus import Bus
-from moomdp.codec import StateCodec
 from moomdp.config import ConfigError, RunConfig
-from moomdp.goldmine import Goldmine
 from moomdp.protocol import STATE_COLUMNS, Keys, ProtocolError, columns, decode
 
 FRAME = 0.1
@@ -35,9 +33,9 @@ def watch(open_bus: Callable[[], Bus], run_id: str, trial: int, out=sys.stdout) 
             config = RunConfig.from_dict(decode(payload, "config", run_id).get("config"))
         except (ProtocolError, ConfigError):
             return
-        domain = Goldmine(config.spec)
+        domain = config.domain_model
         view["config"], view["domain"] = config, domain
-        view["codec"] = StateCodec.of(domain)
+        view["codec"] = domain.codec()
 
     def on_state(key: str, payload: bytes) -> None:
         codec = view.get("codec")
@@ -115,11 +113,12 @@ def frame(view: dict, run_id: str, trial: int) -> list[str]:
     except ProtocolError:
         return lines + ["(a state message with malformed objects)"]
     kind = "greedy evaluation" if evaluation else "learning"
-    status = ("", " (all gold collected)", " (step cap)")[done] if done in (0, 1, 2) else ""
+    status = ("", " (terminal)", " (step cap)")[done] if done in (0, 1, 2) else ""
     lines += [
         f"tick {view['tick']}  episode {episode} ({kind})  step {step}  reward {reward:.2f}{status}",
         "",
     ]
+    state = {name: [list(o) for o in objs] for name, objs in state.items()}
     lines += domain.render(state) + ["", "last episodes: episode steps return discounted"]
     lines += [f"  {e[1]:>6} {e[2]:>5} {e[3]:>7.1f} {e[4]:>9.2f}" for e in view["results"]]
     return lines

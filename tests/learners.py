@@ -27,7 +27,7 @@ def observe(agent, episode, step, evaluation, reward, done, codes, joint=None, t
     u1 = lambda v: np.array([v], np.uint8)  # noqa: E731
     entries = Entries(
         u4(trial), u4(episode), u4(step), u1(evaluation), np.array([reward]), u1(done),
-        np.array([codes["miner"]], CODE), np.array([codes["gold"]], CODE),
+        np.array([[*codes["miner"], *codes["gold"]]], CODE),
     )  # fmt: skip
     actions, sizes = np.empty(1, np.uint8), np.empty(1, np.uint32)
     joint = None if joint is None else np.array([joint], np.uint8)

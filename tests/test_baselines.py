@@ -16,7 +16,7 @@ from moomdp import qlearning
 from moomdp.agent import LearningAgent
 from moomdp.component import serve
 from moomdp.config import RunConfig
-from moomdp.goldmine import EAST, Goldmine
+from moomdp.domains.goldmine.rules import EAST
 from moomdp.protocol import ACTION_COLUMNS, RUNNING, STATE_COLUMNS, TERMINAL, columns, decode
 from orchestrator.orchestrator import Orchestrator
 
@@ -53,7 +53,7 @@ def test_maql_acts_on_its_part_of_the_greedy_joint_action():
 
 def test_maql_agent_learns_from_the_joint_action():
     config = RunConfig(algorithm="maql")
-    codec = LearningAgent.codec(config)
+    codec = config.domain_model.codec()
     agent = LearningAgent(config, "miner-1")
     s0 = codec.code({"miner": [(0, 0), (1, 1), (2, 2)], "gold": [(4, 4)] * 6})
     s1 = codec.code({"miner": [(0, 1), (1, 1), (2, 2)], "gold": [(-1, -1)] * 6})
@@ -68,7 +68,7 @@ def test_saql_moves_one_miner_per_step():
     (role,) = config.roles
     assert role.id == "saql" and role.n_actions == 15
     assert role.moves(7) == (1, 2) and role.moves(14) == (2, 4)
-    domain = Goldmine(config.spec)
+    domain = config.domain_model.mdp
     s = {"miner": [[1, 1], [2, 2], [3, 3]], "gold": [[4, 4]]}
     domain.step(s, [None, EAST, None])
     assert s["miner"] == [[1, 1], [3, 2], [3, 3]]
@@ -131,9 +131,9 @@ def test_q_learning_breaks_ties_among_stored_and_unstored_zeros_alike():
 
 def test_q_learning_snapshot_survives_pickling_and_resumes_exactly():
     config = RunConfig(algorithm="maql", trials=1)
-    codec = LearningAgent.codec(config)
+    codec = config.domain_model.codec()
     rng = random.Random(7)
-    states = [codec.code(Goldmine(config.spec).base_state(rng)) for _ in range(9)]
+    states = [codec.code(config.domain_model.mdp.base_state(rng)) for _ in range(9)]
     a = LearningAgent(config, "miner-1")
     for step in range(200):
         joint = [rng.randrange(5) for _ in range(3)]

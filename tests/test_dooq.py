@@ -8,7 +8,6 @@ from learners import observe, rows, stream
 from moomdp import dooq
 from moomdp.agent import LearningAgent
 from moomdp.config import RunConfig
-from moomdp.goldmine import Goldmine
 from moomdp.protocol import RUNNING, TERMINAL, TRUNCATED
 
 S1, S2, S3 = 0, 1, 2
@@ -45,7 +44,7 @@ def test_the_agent_bootstraps_from_the_state_it_reaches_unless_the_episode_ended
     """Through the agent's compiled path: an s' never seen counts 0, a seen one its max,
     a terminal one nothing, and a truncated one its max (the episode was cut, not over)."""
     config = RunConfig()
-    codec = LearningAgent.codec(config)
+    codec = config.domain_model.codec()
     agent = LearningAgent(config, "miner-0")
     states = [codec.code({"miner": [(0, c), (1, 1), (2, 2)], "gold": [(4, 4)] * 6}) for c in range(3)]
     q = {}  # Eq. 1 by hand: (state, action) -> value
@@ -93,8 +92,8 @@ def test_exploration_rate():
 
 def test_snapshot_restore_resumes_exactly():
     config = RunConfig(trials=2)
-    codec = LearningAgent.codec(config)
-    domain = Goldmine(config.spec)
+    codec = config.domain_model.codec()
+    domain = config.domain_model.mdp
     a = LearningAgent(config, "miner-0")
     rng = random.Random(3)
     for step in range(300):

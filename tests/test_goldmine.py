@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from moomdp.codec import StateCodec
-from moomdp.goldmine import EAST, GET_GOLD, NOOP, NORTH, SOUTH, WEST, Goldmine, GoldmineSpec
-from moomdp.goldmine_codes import DOES_NOT_ACT, CodedGoldmine, terminal
+from moomdp.domain import DOES_NOT_ACT
+from moomdp.domains.goldmine.coded import CodedGoldmine
+from moomdp.domains.goldmine.rules import EAST, GET_GOLD, NOOP, NORTH, SOUTH, WEST, Goldmine, GoldmineSpec
+from moomdp.protocol import RUNNING
 from moomdp.seeding import generator
 
 G = 0.9
@@ -168,7 +170,7 @@ def test_the_coded_step_is_the_rules_transition_by_transition(preset, miners, gr
     pieces and every wall occur) and random joint actions, some miners not acting."""
     spec = GoldmineSpec.preset(preset)
     domain = Goldmine(dataclasses.replace(spec, width=grid, height=grid, miners=miners, gold=n_gold))
-    codec = StateCodec.of(domain)
+    codec = StateCodec(domain.dynamic_classes, domain.object_counts)
     coded = CodedGoldmine(domain, codec)
     rng = random.Random(4)
     rewarded = ended = hits = 0
@@ -178,12 +180,14 @@ def test_the_coded_step_is_the_rules_transition_by_transition(preset, miners, gr
         gold = [rng.choice(cells) if rng.random() < left else (-1, -1) for _ in range(n_gold)]
         s = state([rng.choice(cells) for _ in range(miners)], gold)
         joint = [None if rng.random() < 0.1 else rng.randrange(domain.spec.n_actions) for _ in range(miners)]
-        codes = {name: np.array(c) for name, c in codec.code(s).items()}
-        coded_joint = np.array([DOES_NOT_ACT if a is None else a for a in joint])
-        reward = coded.step(codes["miner"], codes["gold"], coded_joint)
+        codes = {name: np.array([c], codec.dtype[name]) for name, c in codec.code(s).items()}
+        coded_joint = np.array([[DOES_NOT_ACT if a is None else a for a in joint]])
+        reward, ends = np.zeros(1), np.zeros(1, np.bool_)
+        coded.step(np.zeros(1, np.int64), coded_joint, np.array([RUNNING]), codes, reward, ends)
         expected, events = domain.step(s, joint)
-        assert {name: c.tolist() for name, c in codes.items()} == codec.code(s) and reward == expected
-        assert terminal(codes["gold"], coded.collected) == domain.is_terminal(s)
+        assert {name: c[0].tolist() for name, c in codes.items()} == codec.code(s) and reward[0] == expected
+        assert ends[0] == domain.is_terminal(s)
+        reward = reward[0]
         rewarded += reward > 0
         hits += events["wall"] > 0
         ended += domain.is_terminal(s)

@@ -4,7 +4,7 @@ import random
 
 import pytest
 
-from moomdp.agent import KEY_CLASSES, LearningAgent
+from moomdp.agent import LearningAgent
 from moomdp.config import RunConfig
 from moomdp.formalism import abstract_state
 from moomdp.protocol import ProtocolError
@@ -12,7 +12,7 @@ from moomdp.protocol import ProtocolError
 
 def key(algorithm, miner, s):
     config = RunConfig(algorithm=algorithm)
-    codec = LearningAgent.codec(config)
+    codec = config.domain_model.codec()
     agent = LearningAgent(config, f"miner-{miner}")
     return agent.key(codec.code(s))
 
@@ -63,7 +63,7 @@ def test_the_agents_key_is_the_formalisms_kappa_in_codes(algorithm):
                 "miner": bytes(rng.randrange(25) for _ in range(3)),
                 "gold": bytes(rng.randrange(36) for _ in range(6)),
             }
-            kappa = abstract_state(s, "miner", role.view, KEY_CLASSES, role.abstracted)
+            kappa = abstract_state(s, "miner", role.view, ("miner", "gold"), role.abstracted)
             assert agent.key(s) == kappa
 
 
@@ -78,7 +78,7 @@ def test_distinct_abstract_states_get_distinct_keys():
 
 
 def test_codes_on_the_wire_are_the_documented_mixed_radix_numbers():
-    codec = LearningAgent.codec(RunConfig())
+    codec = RunConfig().domain_model.codec()
     wire = codec.encode(S)
     assert wire["miner"] == bytes([5 * x + y for x, y in S["miner"]])
     assert wire["gold"] == bytes([6 * (x + 1) + (y + 1) for x, y in S["gold"]])
@@ -87,7 +87,7 @@ def test_codes_on_the_wire_are_the_documented_mixed_radix_numbers():
 
 
 def test_codec_rejects_malformed_objects():
-    codec = LearningAgent.codec(RunConfig())
+    codec = RunConfig().domain_model.codec()
     good = codec.encode(S)
     assert {name: codes.tobytes() for name, codes in codec.decode(good, 1).items()} == good
     bad = [
@@ -104,8 +104,8 @@ def test_codec_rejects_malformed_objects():
 
 
 def test_large_maps_pack_wide_codes():
-    config = RunConfig(grid=20, miners=12, gold=96)
-    codec = LearningAgent.codec(config)
+    config = RunConfig(domain_args={"grid": 20, "miners": 12, "gold": 96})
+    codec = config.domain_model.codec()
     agent = LearningAgent(config, "miner-0")
     base = {"miner": [(19, 19)] * 12, "gold": [(-1, -1)] * 96}
     moved = {"miner": [(19, 18)] + [(19, 19)] * 11, "gold": base["gold"]}

@@ -59,14 +59,14 @@ def test_keys_of_a_run():
 
 
 def test_config_round_trip_is_strict():
-    config = RunConfig(trials=3, preset="bracis2016")
+    config = RunConfig(trials=3, domain_args={"preset": "bracis2016"})
     assert RunConfig.from_dict(config.to_dict()) == config
     with pytest.raises(ConfigError, match="unknown configuration fields: bogus"):
         RunConfig.from_dict({**config.to_dict(), "bogus": 1})
     with pytest.raises(ConfigError, match="trials has the wrong type"):
         RunConfig.from_dict({**config.to_dict(), "trials": "3"})
     with pytest.raises(ConfigError, match="preset must be one of"):
-        RunConfig(preset="nope")
+        RunConfig(domain_args={"preset": "nope"})
 
 
 def test_rejection_counts_stay_bounded_under_made_up_keys():
@@ -82,15 +82,16 @@ def test_rejection_counts_stay_bounded_under_made_up_keys():
 
 
 def test_a_learner_whose_actions_do_not_fit_the_action_byte_is_refused():
-    assert RunConfig(algorithm="saql", miners=42).roles[0].n_actions == 210  # fits below 255
-    with pytest.raises(ConfigError, match="saql on 60 miners has too many actions for one byte"):
-        RunConfig(algorithm="saql", miners=60)
+    assert RunConfig(algorithm="saql", domain_args={"miners": 42}).roles[0].n_actions == 210  # fits below 255
+    with pytest.raises(ConfigError, match="saql on goldmine has too many actions for one byte"):
+        RunConfig(algorithm="saql", domain_args={"miners": 60})
 
 
 def test_maql_beyond_its_joint_action_limit_is_refused():
-    assert RunConfig(algorithm="maql", miners=5).algorithm == "maql"  # 5**5 = 3125 joint actions
-    with pytest.raises(ConfigError, match="maql on 6 miners has 15,625 joint actions per state"):
-        RunConfig(algorithm="maql", miners=6)
+    five = RunConfig(algorithm="maql", domain_args={"miners": 5})  # 5**5 = 3125 joint actions
+    assert five.algorithm == "maql"
+    with pytest.raises(ConfigError, match="maql on 6 agents has 15,625 joint actions per state"):
+        RunConfig(algorithm="maql", domain_args={"miners": 6})
 
 
 def test_only_learners_that_share_their_nodes_share_a_run():
@@ -100,7 +101,7 @@ def test_only_learners_that_share_their_nodes_share_a_run():
     assert [both.trial_of(n) for n in (10, 12, 13, 15)] == pairs
     assert both.trial_label(13) == "dql/10" and RunConfig(first_trial=10).trial_label(13) == "13"
     for algorithm in ("dql,saql", "saql,dooq", "dooq,dooq"):
-        with pytest.raises(ConfigError, match="only dooq, dql, maql share a run"):
+        with pytest.raises(ConfigError, match="only dooq, dql, iql, maql share a run"):
             RunConfig(algorithm=algorithm)
     # with MAQL among them the nodes receive joint actions, of MAQL's trials only
     mixed = RunConfig(algorithm="dooq,maql,dql", trials=2)

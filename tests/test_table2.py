@@ -1,6 +1,6 @@
 import math
 
-from moomdp.table2 import table2
+from moomdp.domains.goldmine.table2 import table2
 
 
 def truncated(x: int) -> str:
@@ -16,6 +16,7 @@ def test_paper_numbers_for_5x5_3_miners_6_gold():
         "saql": "1.7e11",
         "maql": "7.4e11",
         "dooq": "2.9e10",
+        "iql": "2.9e10",
         "dql": "2.4e13",
     }
     assert sizes["dooq"] == (25 * 325 * 736281, 5) and sizes["maql"] == (sizes["dooq"][0], 125)

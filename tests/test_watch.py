@@ -1,15 +1,13 @@
 """The live view: what one frame shows of a state message."""
 
-from moomdp.codec import StateCodec
 from moomdp.config import RunConfig
-from moomdp.goldmine import Goldmine
 from moomdp.watch import frame
 
 
 def test_frame_shows_the_grid_step_episode_and_rewards():
-    config = RunConfig(run_id="w", gold=3)
-    domain = Goldmine(config.spec)
-    codec = StateCodec.of(domain)
+    config = RunConfig(run_id="w", domain_args={"gold": 3})
+    domain = config.domain_model
+    codec = domain.codec()
     objects = codec.encode({"miner": [(0, 4), (0, 4), (3, 0)], "gold": [(4, 4), (-1, -1), (2, 2)]})
     view = {
         "domain": domain,
@@ -39,10 +37,10 @@ def test_frame_before_the_run_starts():
 
 def test_frame_of_malformed_objects():
     config = RunConfig(run_id="w")
-    domain = Goldmine(config.spec)
+    domain = config.domain_model
     view = {
         "domain": domain,
-        "codec": StateCodec.of(domain),
+        "codec": domain.codec(),
         "entry": (0, 1, 2, False, 0.0, 0, {"miner": b"\xff\x00\x00", "gold": bytes(6)}),
         "tick": 3,
         "results": [],

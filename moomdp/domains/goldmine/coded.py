@@ -17,10 +17,9 @@ import numpy as np
 
 from moomdp.codec import StateCodec
 from moomdp.compiled import kernel
-from moomdp.goldmine import GET_GOLD, Goldmine
-
-DOES_NOT_ACT = -1
-"""A miner's entry in a joint action when it does not act this step (SAQL moves one)."""
+from moomdp.domain import DOES_NOT_ACT
+from moomdp.domains.goldmine.rules import GET_GOLD, Goldmine
+from moomdp.protocol import RUNNING
 
 
 class CodedGoldmine:
@@ -48,11 +47,32 @@ class CodedGoldmine:
             ]
         )  # [pieces, pairs of miners sharing a cell, wall hits]
 
-    def step(self, miners: np.ndarray, gold: np.ndarray, joint: np.ndarray) -> float:
-        """One transition of one state, in place; return the reward."""
-        return step(
-            miners, gold, joint, self.next_cell, self.hits, self.gold_here, self.collected, self.rewards
-        )
+    def step(
+        self,
+        slots: np.ndarray,
+        joint: np.ndarray,
+        done: np.ndarray,
+        objects: dict[str, np.ndarray],
+        rewards: np.ndarray,
+        terminal: np.ndarray,
+    ) -> None:
+        """See :class:`moomdp.domain.CodedDynamics`."""
+        step_all(
+            slots, joint, done, objects["miner"], objects["gold"], self.next_cell, self.hits, self.gold_here,
+            self.collected, self.rewards, rewards, terminal,
+        )  # fmt: skip
+
+
+@kernel
+def step_all(
+    slots, joint, done, miners, gold, next_cell, hits, gold_here, collected, rewards, out_reward, out_terminal
+):  # fmt: skip
+    for i in range(len(slots)):
+        s = slots[i]
+        if done[s] != RUNNING:
+            continue
+        out_reward[i] = step(miners[s], gold[s], joint[i], next_cell, hits, gold_here, collected, rewards)
+        out_terminal[i] = terminal(gold[s], collected)
 
 
 @kernel(inline=True)

@@ -18,5 +18,6 @@ def table2(w: int, m: int, p: int, q: int) -> dict[str, tuple[int, int]]:
         "saql": (w**m * gold_multisets, q * m),
         "maql": (w * others * gold_multisets, q**m),
         "dooq": (w * others * gold_multisets, q),
+        "iql": (w * others * gold_multisets, q),
         "dql": (w**m * (w + 1) ** p, q),
     }

@@ -1,0 +1,83 @@
+"""Goldmine, the paper's domain, as a registered domain (see ``rules`` for the MOO-MDP).
+
+Miner i is agent ``miner-<i>``; every miner has the same actions; DOO-Q abstracts the
+other miners and the gold. The compiled transition is ``coded``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import random
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from moomdp.codec import StateCodec
+from moomdp.domain import Agent, Domain
+from moomdp.domains.goldmine.coded import CodedGoldmine
+from moomdp.domains.goldmine.rules import PRESETS, Goldmine, GoldmineSpec
+from moomdp.formalism import State
+
+__all__ = ["GoldmineDomain", "GoldmineParams", "Goldmine", "GoldmineSpec", "PRESETS"]
+
+
+@dataclass(frozen=True)
+class GoldmineParams:
+    """Goldmine's parameters."""
+
+    preset: str = "paper"
+    """Map: ``paper`` (4 inner walls, 5 actions) or ``bracis2016`` (3 walls, a noop)."""
+    grid: int = 5
+    """Side of the square grid (the preset's inner walls stay where they are)."""
+    miners: int = 3
+    """Miners, hence agents."""
+    gold: int = 6
+    """Gold pieces."""
+
+    def __post_init__(self) -> None:
+        if self.preset not in PRESETS:
+            raise ValueError(f"preset must be one of {', '.join(PRESETS)}")
+        for name, low, high in (("grid", 5, 64), ("miners", 1, 64), ("gold", 1, 1024)):
+            if not low <= getattr(self, name) <= high:
+                raise ValueError(f"{name} must be between {low} and {high}")
+
+
+class GoldmineDomain(Domain):
+    """Cooperative miners collecting gold on a walled grid (BRACIS 2016)."""
+
+    name = "goldmine"
+    Params = GoldmineParams
+
+    def __init__(self, params: GoldmineParams = GoldmineParams(), gamma: float = 0.9) -> None:
+        super().__init__(params, gamma)
+        self.spec = dataclasses.replace(
+            GoldmineSpec.preset(params.preset),
+            width=params.grid,
+            height=params.grid,
+            miners=params.miners,
+            gold=params.gold,
+            gamma=gamma,
+        )
+        self.mdp = Goldmine(self.spec)
+        self.classes = self.mdp.dynamic_classes
+        self.counts = self.mdp.object_counts
+        self.agents = tuple(Agent(f"miner-{i}", "miner", i, self.mdp.actions) for i in range(params.miners))
+        self.abstracted = frozenset({"miner", "gold"})
+
+    def base_state(self, rng: random.Random) -> State:
+        return self.mdp.base_state(rng)
+
+    def episode_start(self, base: State, rng: random.Random) -> State:
+        start = self.mdp.episode_start(base, rng)
+        return {name: [list(o) for o in objs] for name, objs in start.items()}
+
+    def step(self, state: State, joint: Sequence[int | None], rng: random.Random) -> float:
+        return self.mdp.step(state, joint, rng)[0]
+
+    def terminal(self, state: State) -> bool:
+        return self.mdp.is_terminal(state)
+
+    def render(self, state: State) -> list[str]:
+        return self.mdp.render(state)
+
+    def coded(self, codec: StateCodec) -> CodedGoldmine:
+        return CodedGoldmine(self.mdp, codec)
