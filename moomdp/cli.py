@@ -196,11 +196,35 @@ def parser() -> argparse.ArgumentParser:
     _add_bus(watch)
     watch.add_argument("--trial", type=int, default=0, help="trial to show (default: %(default)s)")
 
+    sub.add_parser("domains", help="the registered domains, their parameters, agents and learners")
+    check = sub.add_parser("check-domain", help="check a domain against the domain interface's contract")
+    check.add_argument("name", help="the registered domain")
+    check.add_argument("--domain-arg", action="append", default=[], metavar="KEY=VALUE", help="a parameter")
+    check.add_argument(
+        "--transitions", type=int, default=5000, help="random transitions to check (default: %(default)s)"
+    )
+    check.add_argument("--seed", type=int, default=0, help="seed of the episodes (default: %(default)s)")
+
     plot = sub.add_parser("plot", help="Figures 2 and 3 from a results.csv")
     plot.add_argument("results", type=Path)
     plot.add_argument("--reference", action="store_true", help="overlay the original BRACIS 2016 curves")
     plot.add_argument("-o", "--output", type=Path, default=Path("learning_curves.png"))
     return top
+
+
+def _domain_args(items: list[str]) -> dict[str, str]:
+    """``--domain-arg KEY=VALUE`` flags as a map.
+
+    Raises:
+        ConfigError: one is not KEY=VALUE.
+    """
+    domain_args = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise ConfigError(f"--domain-arg {item!r} is not KEY=VALUE")
+        domain_args[key] = value
+    return domain_args
 
 
 def config_from_args(args: argparse.Namespace) -> RunConfig:
@@ -209,12 +233,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
     Raises:
         ConfigError: a flag's value, or the configuration, cannot run.
     """
-    domain_args: dict[str, str] = {}
-    for item in args.domain_arg:
-        key, eq, value = item.partition("=")
-        if not eq or not key:
-            raise ConfigError(f"--domain-arg {item!r} is not KEY=VALUE")
-        domain_args[key] = value
+    domain_args = _domain_args(args.domain_arg)
     for flag, (name, *_) in DOMAIN_ALIASES.items():
         value = getattr(args, f"alias_{name}")
         if value is not None:
@@ -475,7 +494,33 @@ def _cmd_plot(args: argparse.Namespace) -> None:
     print(f"wrote {args.output}")
 
 
+def _cmd_domains(args: argparse.Namespace) -> None:
+    from moomdp import domains
+
+    for name in domains.names():
+        print("\n".join(domains.describe(name)))
+
+
+def _cmd_check_domain(args: argparse.Namespace) -> None:
+    from moomdp import domains
+    from moomdp.testing import DomainCheckError, check_domain
+
+    if args.transitions < 1:
+        raise ConfigError("--transitions must be at least 1")
+    try:
+        domain = domains.make(args.name, _domain_args(args.domain_arg), RunConfig.gamma)
+        checked = check_domain(domain, args.transitions, args.seed)
+    except domains.DomainError as exc:
+        raise ConfigError(str(exc)) from None
+    except DomainCheckError as exc:
+        raise ConfigError(f"check failed: {exc}") from None
+    compiled = "its compiled transition against step()" if domain.coded(domain.codec()) else "step()"
+    print(f"domain {args.name}: {checked} random transitions checked, {compiled} included: ok")
+
+
 COMMANDS = {
+    "domains": _cmd_domains,
+    "check-domain": _cmd_check_domain,
     "run": _cmd_run,
     "experiment": _cmd_experiment,
     "secure-config": _cmd_secure_config,

@@ -13,7 +13,9 @@ Every command then takes ``--domain warehouse``, with the class's ``Params`` fie
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import inspect
 import logging
 import typing
 from collections.abc import Mapping
@@ -119,6 +121,43 @@ def _convert(domain: str, key: str, value: Any, want: type) -> Any:
 def make(name: str, args: Mapping[str, Any], gamma: float) -> Domain:
     """Domain ``name`` built with parameters ``args`` (see :func:`params`)."""
     return get(name)(params(name, args), gamma)
+
+
+def parameter_docs(cls: type) -> dict[str, str]:
+    """The one-line docstring under each field of a ``Params`` dataclass."""
+    try:
+        tree = ast.parse(inspect.getsource(cls))
+    except (OSError, TypeError, SyntaxError):
+        return {}
+    docs, body = {}, tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+    for field, doc in zip(body, body[1:]):
+        if (
+            isinstance(field, ast.AnnAssign)
+            and isinstance(field.target, ast.Name)
+            and isinstance(doc, ast.Expr)
+            and isinstance(doc.value, ast.Constant)
+            and isinstance(doc.value.value, str)
+        ):
+            docs[field.target.id] = " ".join(doc.value.value.split())
+    return docs
+
+
+def describe(name: str) -> list[str]:
+    """What ``moomdp domains`` prints of domain ``name``: its summary, parameters,
+    agents and learners, with the default parameters."""
+    from moomdp.algorithms import ALGORITHMS, unsupported
+
+    cls = get(name)
+    domain = make(name, {}, 0.9)
+    summary = (inspect.getdoc(cls) or "").split("\n")[0]
+    docs = parameter_docs(cls.Params)
+    lines = [f"{name}: {summary}"]
+    for f in dataclasses.fields(cls.Params):
+        lines.append(f"  --domain-arg {f.name}={f.default}  {docs.get(f.name, '')}".rstrip())
+    agents = ", ".join(f"{a.id} ({len(a.actions)} actions)" for a in domain.agents)
+    lines.append(f"  agents: {agents}")
+    lines.append(f"  learners: {', '.join(a for a in ALGORITHMS if not unsupported(a, domain))}")
+    return lines
 
 
 for _builtin in (GoldmineDomain, ClimbingGame, Pursuit):
