@@ -40,7 +40,9 @@ The contract
         A compiled transition over coded states (:class:`CodedDynamics`), the fast path
         of the env server. None (the default) runs ``step`` on decoded states: slower,
         but the same results, which :func:`moomdp.testing.check_domain` verifies for a
-        domain that has both.
+        domain that has both. Import the compiled module inside ``coded``: agent nodes
+        import the domain but choose how their own kernels compile before any kernel
+        is defined.
 
 States are plain data, :data:`~moomdp.formalism.State`: class name -> objects in id
 order -> attribute values, one list per object, in the class's attribute order.

@@ -10,12 +10,15 @@ import dataclasses
 import random
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from moomdp.codec import StateCodec
 from moomdp.domain import Agent, Domain
-from moomdp.domains.goldmine.coded import CodedGoldmine
 from moomdp.domains.goldmine.rules import PRESETS, Goldmine, GoldmineSpec
 from moomdp.formalism import State
+
+if TYPE_CHECKING:
+    from moomdp.domains.goldmine.coded import CodedGoldmine
 
 __all__ = ["GoldmineDomain", "GoldmineParams", "Goldmine", "GoldmineSpec", "PRESETS"]
 
@@ -80,4 +83,8 @@ class GoldmineDomain(Domain):
         return self.mdp.render(state)
 
     def coded(self, codec: StateCodec) -> CodedGoldmine:
+        # imported here: an agent node, which never steps the domain, then never
+        # decorates its kernels before choosing how they are compiled
+        from moomdp.domains.goldmine.coded import CodedGoldmine
+
         return CodedGoldmine(self.mdp, codec)
