@@ -68,7 +68,6 @@ class Pursuit(Domain):
 
     name = "pursuit"
     Params = PursuitParams
-    algorithms = ("dooq", "dql", "iql", "saql")  # MAQL's joint index needs equal action counts
 
     def __init__(self, params: PursuitParams = PursuitParams(), gamma: float = 0.9) -> None:
         super().__init__(params, gamma)
@@ -93,9 +92,13 @@ class Pursuit(Domain):
         return [c % self.params.grid, c // self.params.grid]
 
     def base_state(self, rng: random.Random) -> State:
-        return self.episode_start({}, rng)
+        return self._draw(rng)
 
     def episode_start(self, base: State, rng: random.Random) -> State:
+        return self._draw(rng)
+
+    def _draw(self, rng: random.Random) -> State:
+        """Every object on a cell of its own, no prey catchable yet."""
         while True:
             cells = [self._cell(rng) for _ in range(2 + self.params.preys)]
             state = {"hunter": [cells[0]], "leaper": [cells[1]], "prey": cells[2:]}
