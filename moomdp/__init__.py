@@ -1,3 +1,65 @@
-"""MOO-MDP and DOO-Q: object-oriented multiagent reinforcement learning over Zenoh."""
+"""MOO-MDP and DOO-Q: object-oriented multiagent reinforcement learning over Zenoh.
+
+The Python API::
+
+    import moomdp
+
+    config = moomdp.RunConfig(domain="climbing", algorithm="dooq", trials=5, episodes=2000)
+    rows = moomdp.run(config)                       # every component in this process
+    rows = moomdp.run(config, mode="processes")     # one OS process each, over Zenoh
+
+``moomdp.domains`` is the registry (``get``, ``register``, ``names``) and
+``moomdp.domain.Domain`` the interface a new domain implements.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from moomdp import domains
+from moomdp.config import ConfigError, RunConfig
+
+if TYPE_CHECKING:
+    from moomdp.results import Row
 
 __version__ = "0.1.0"
+__all__ = ["ConfigError", "RunConfig", "domains", "run"]
+MODES = ("loopback", "processes")
+
+
+def run(
+    config: RunConfig, mode: str = "loopback", out: str | Path | None = None, timeout: float = 60.0
+) -> list[Row]:
+    """Run ``config`` to the end and return its evaluation episodes (results.csv's rows).
+
+    Args:
+        mode: ``loopback``, every component in this process on the in-process bus; or
+            ``processes``, each component in its own OS process over a Zenoh router on
+            127.0.0.1, as ``moomdp run`` does. Both give the same rows.
+        out: where the outputs go (results.csv, config.json, summary.json, the plot);
+            None writes none in loopback, and uses a temporary directory for processes.
+        timeout: seconds to wait for a peer before giving up.
+
+    Raises:
+        ConfigError: an unknown mode.
+        RunError: the run failed (a component died or timed out); the message says which.
+    """
+    import tempfile
+
+    from moomdp.launch import run_loopback, run_processes
+    from moomdp.results import read_results
+
+    if mode not in MODES:
+        raise ConfigError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
+    if mode == "loopback":
+        orch = run_loopback(config, timeout, out=None if out is None else Path(out))
+        if out is not None:
+            from orchestrator.orchestrator import write_outputs
+
+            write_outputs(Path(out), config, orch.rows, orch.summary())
+        return sorted(orch.rows)
+    with tempfile.TemporaryDirectory(prefix="moomdp-run-") as scratch:
+        where = Path(out) if out is not None else Path(scratch)
+        run_processes(config, where, timeout)
+        return read_results(where / "results.csv")
