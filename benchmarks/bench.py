@@ -174,9 +174,7 @@ def scaling(episodes: int) -> list[tuple[str, int, int, int, float, float]]:
             episodes=episodes,
             eval_every=episodes,
             learn_cap=500,
-            grid=grid,
-            miners=miners,
-            gold=gold,
+            domain_args={"grid": grid, "miners": miners, "gold": gold},
         )
         # a map with more than 256 cells compiles kernels for two-byte codes on first use
         loopback(dataclasses.replace(config, episodes=1, eval_every=1))

@@ -7,7 +7,7 @@ keys up to ``--rows`` rows and times every growth in ``QTable.reserve`` (the 52
 million rows it then has room for take about 4 GB). The rows grow by half; the index,
 a power of two, doubles in about three growths of five, and only then is rebuilt.
 After a growth that kept its index, the script also times the rebuild it saved (what
-every growth did before session 13) and prints the ratio. A DQL agent of the full
+a rebuild on every growth would cost) and prints the ratio. A DQL agent of the full
 experiment holds about 46 million rows by the end; its three agents grow at the same
 tick, so the lockstep waits for the slowest.
 """

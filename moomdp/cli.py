@@ -165,7 +165,9 @@ def parser() -> argparse.ArgumentParser:
 
     env = sub.add_parser("env-server", help="the environment server")
     agent = sub.add_parser("agent", help="one agent node")
-    agent.add_argument("--agent", required=True, help="agent id: miner-0 ... miner-{m-1}, or saql")
+    agent.add_argument(
+        "--agent", required=True, help="agent id: one of the domain's agents (see moomdp domains), or saql"
+    )
     for p in (env, agent):
         _add_bus(p)
         _add_timeout(p, 60.0)

@@ -46,50 +46,18 @@ batch, so a distributed run takes every trial of its algorithm (70 DOO-Q trials 
 agent). Two runs of three agents at once gain nothing on two cores (two DQL runs ran
 at half speed each), but a SAQL run, three processes and one of them an agent, fits
 beside one: beside DQL's run it saved 7-9% of the pair's time, beside DOO-Q's and DQL's
-shared run 0-14% (README, Performance)."""
+shared run 0-14% (docs/performance.md)."""
 SIDE_BY_SIDE_SPIN_MS = 0.0
 """``--spin-ms`` of a distributed experiment's runs when more than one can run at once
 (:data:`PAIRED` included), unless given: a process that polls for its next message
 holds a core the run beside it could use. Sleeping between messages instead, the
-paper's experiment took 34.5 and 36.1 min against 46.5 (docs/performance.md, session 16)."""
+paper's experiment took 34.5 and 36.1 min against 46.5 (docs/performance.md)."""
 
-CHECKED = """## What was checked
-
-SAQL and MAQL learn faster per episode here than in the original, with either preset.
-Each candidate cause was run on this map (seed 0) and compared with the original curves:
-
-- **Preset.** `--preset bracis2016` (3 inner walls and a noop action, what the original
-  code ran): SAQL 269 ± 36 and MAQL 330 ± 24 at episode 5000 over 10 trials, the same gap.
-- **Episode-start permutation.** Swapping each object with a random other one instead of
-  a random cycle: SAQL 295 ± 35 at 5000 over 5 trials, the same gap.
-- **Tie-breaking.** A greedy choice that takes the first of the tied actions instead of a
-  random one. SAQL: 252 ± 35 at episode 700 and 20 ± 4 steps over 6 trials, against the
-  original's 192 ± 9 and 527 ± 106, so no closer. MAQL: its learning episodes never end.
-  Trial 0 hit a 2,000,000-step cap in each of its first 5 episodes (73 to 498 steps with
-  random ties), because every miner heads north from every unseen state. The original
-  finished 700 episodes, so it cannot have broken ties that way.
-- **SAQL's gold with identities** instead of Table II's multiset: 32 ± 46 at episode 700
-  over 6 trials, far below the original's 192 ± 9, so that is not it either.
-- **The original's evaluation cap.** Its SAQL greedy episodes average more than 500 moves
-  at episodes 100-900 (509-599). Late in the run its mean steps move in multiples of
-  about 13.8 (27.5 at episode 2500, 41.3 at 2600, 55.1 at 2700). That is what one trial
-  in 70 going from about 27 to 1000 moves does. So its greedy SAQL episodes were capped
-  at 1000 single moves, not 500. This changes how stuck episodes count in the steps
-  curve, but not the discounted return (0.9^500 is about 1e-23).
-
-The published results rule out each of these causes, and allow no further check. So
-the SAQL and MAQL gaps remain unexplained.
-
-DOO-Q, whose update and tie-breaking GOLDMINE.md states exactly, lies on the original's
-curve. DQL has the same rules; its steps agree with the original at every checkpoint.
-Its discounted return at episode 5000 lies above the original's interval (seed 0, 70
-trials: 159.7 ± 21.3 against 120.0 ± 18.6), the two intervals just touching. Most of
-that gap is the preset: the original ran DQL with a sixth action, noop, and 3 inner
-walls. The same 70 trials with `--preset bracis2016` reach 139.2 ± 21.4 at episode
-5000, an interval that overlaps the original's (120.0 ± 18.6). The paired difference
-from the paper's preset is -20.5 ± 16.7 (95% CI; t = -2.45), and -21.9 ± 18.3 at
-episode 1700.
-"""
+CHECKED = (
+    "## What was checked\n\n"
+    "What was run to explain the SAQL and MAQL gaps, and what each gave, is in the project's\n"
+    "docs/experiment/checked.md.\n"
+)
 
 
 def default_spin_ms(loopback: bool, workers: int) -> float | None:
@@ -253,9 +221,9 @@ def run_experiment(
 
 def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], out: Path) -> None:
     """The figures, table2.md and summary.md of a finished experiment."""
-    plot_metric(rows, "discounted_return", out / "figure2_discounted_return.png", reference=True)
-    plot_metric(rows, "steps", out / "figure3_steps.png", reference=True)
-    goldmine = base.domain == "goldmine"
+    goldmine = base.domain == "goldmine"  # the published curves and Table II are Goldmine's
+    plot_metric(rows, "discounted_return", out / "figure2_discounted_return.png", reference=goldmine)
+    plot_metric(rows, "steps", out / "figure3_steps.png", reference=goldmine)
     if goldmine:  # Table II counts Goldmine's states
         spec = base.domain_model.spec
         sizes = table2(spec.cells, spec.miners, spec.gold, spec.n_actions)
@@ -272,7 +240,7 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
             lines.append(f"| {alg} | {s:.2e} | {a} | {s * a:.2e} | {stored.get(alg, float('nan')):,.0f} |")
         (out / "table2.md").write_text("\n".join(lines) + "\n")
 
-    ref = reference_curves()
+    ref = reference_curves() if goldmine else {"discounted_return": {}, "steps": {}}
     spent = {alg: [0.0, 0, 0.0] for alg in algorithms}  # seconds, trials, peak RSS
     for group in run_groups(algorithms):  # only the chunks whose rows were merged
         for part in _group_dir(out, group).glob("trials-*/"):

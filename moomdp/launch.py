@@ -120,7 +120,7 @@ def run_processes(
     bus_flags: Sequence[str] = (),
     secure: bool = True,
 ) -> None:
-    """Start the env server, one agent per miner and the orchestrator as separate
+    """Start the env server, one agent node per agent and the orchestrator as separate
     processes on 127.0.0.1; wait for the orchestrator; stop them all. With checkpoints,
     the components meet at a router process of their own, which outlives any of them;
     without, at the env server, which then routes the steps itself: a step

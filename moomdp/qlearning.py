@@ -5,7 +5,7 @@
 Epsilon-greedy, greedy ties broken by the seeded generator among the tied actions in
 action order. A value never updated counts as 0; rewards are non-negative, so every
 value stays >= 0. MAQL's table is over joint actions (index ``sum(a_i * q ** (m - 1 -
-i))``) and each miner acts on its own part of the greedy joint action.
+i))``) and each agent acts on its own part of the greedy joint action.
 
 Like :mod:`moomdp.dooq`, each rule works on one row of a :class:`moomdp.qtable.QTable`
 and is compiled; the ``sparse_`` rules are the same on a sparse table's chains.

@@ -7,10 +7,18 @@ from conftest import moomdp, one_line_error, spawn
 from moomdp.launch import free_port
 
 
-def test_unknown_flag_value():
+def test_unknown_domain_or_domain_parameter_value():
     done = moomdp("run", "--loopback", "--preset", "nope")
-    assert done.returncode == 2
-    assert "invalid choice: 'nope'" in one_line_error(done, done.stderr)
+    assert done.returncode == 1
+    assert one_line_error(done, done.stderr) == (
+        "moomdp run: error: domain goldmine: preset must be one of paper, bracis2016"
+    )
+    done = moomdp("run", "--loopback", "--domain", "nope")
+    assert one_line_error(done, done.stderr) == (
+        "moomdp run: error: unknown domain 'nope' (registered: climbing, goldmine, pursuit)"
+    )
+    done = moomdp("run", "--loopback", "--domain-arg", "grid")
+    assert one_line_error(done, done.stderr) == "moomdp run: error: --domain-arg 'grid' is not KEY=VALUE"
 
 
 def test_unknown_flag():

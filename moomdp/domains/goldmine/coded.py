@@ -26,6 +26,8 @@ class CodedGoldmine:
     """The tables of the coded step: ``miners`` and ``gold``, arrays of codes in id order."""
 
     def __init__(self, domain: Goldmine, codec: StateCodec) -> None:
+        if any(rule.prob < 1 for rule in domain.rules):  # the tables hold one outcome per move
+            raise ValueError("the coded Goldmine step has no rules with probability below 1")
         spec = domain.spec
         miner_codes, gold_codes = codec.codes["miner"], codec.codes["gold"]
         cells = codec.values["miner"]
