@@ -339,12 +339,11 @@ def _report(rows, config: RunConfig, out: Path) -> None:
 
 
 def _progress(config: RunConfig):
-    from tqdm import tqdm
-
+    from moomdp.progress import progress
     from moomdp.schedule import trial_schedule
 
     total = config.slots * len(trial_schedule(config))
-    return tqdm(total=total, unit="ep", desc=f"{config.algorithm} {config.trials} trials", smoothing=0.05)
+    return progress(total, f"{config.algorithm} {config.trials} trials")
 
 
 def _cmd_run(args: argparse.Namespace) -> None:

@@ -5,10 +5,12 @@ import copy
 import json
 import os
 import random
+import signal
 import textwrap
+import time
 
 import pytest
-from conftest import loopback_results, moomdp, one_line_error
+from conftest import loopback_results, moomdp, one_line_error, spawn
 
 from moomdp import domains
 from moomdp.config import ConfigError, RunConfig
@@ -162,6 +164,35 @@ def test_other_domains_run_as_processes_as_in_loopback(tmp_path_factory, tmp_pat
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "results.csv").read_text() == expected
     assert len(expected.splitlines()) > 5
+
+
+PURSUIT = ["--domain", "pursuit", "--trials", "2", "--episodes", "300", "--eval-every", "50",
+           "--learn-cap", "100", "--eval-cap", "100", "--seed", "4", "--checkpoint-every", "10"]  # fmt: skip
+
+
+def test_a_killed_env_server_of_another_domain_resumes_with_nature_where_it_was(
+    router, tmp_path_factory, tmp_path
+):
+    """The env server holds the generator that moves the prey: killed and resumed, it
+    rolls back to the checkpoint with it, and the results do not change."""
+    expected = loopback_results(tmp_path_factory, PURSUIT)
+    common = ["--run-id", "pursuit-kill", "--connect", router, "--timeout", "30"]
+    state = ["--state-dir", str(tmp_path / "state")]
+    cmds = {
+        "orchestrator": ["orchestrator", *common, *PURSUIT, "--out", str(tmp_path / "out")],
+        "env-server": ["env-server", *common, *state],
+        **{a: ["agent", "--agent", a, *common, *state] for a in ("hunter-0", "leaper-0")},
+    }
+    procs = {name: spawn(*cmd) for name, cmd in cmds.items()}
+    time.sleep(6)
+    assert procs["env-server"].poll() is None, "the run ended before the kill"
+    os.kill(procs["env-server"].pid, signal.SIGKILL)
+    procs["env-server"].wait()
+    procs["env-server"] = spawn(*cmds["env-server"], "--resume")
+    for name, proc in procs.items():
+        _, err = proc.communicate(timeout=180)
+        assert proc.returncode == 0, (name, err)
+    assert (tmp_path / "out" / "results.csv").read_text() == expected
 
 
 PLUGIN = '''
