@@ -15,7 +15,7 @@ from moomdp.config import RunConfig
 from moomdp.domain import DOES_NOT_ACT
 from moomdp.episode import Environments
 from moomdp.pettingzoo import env, parallel_env
-from moomdp.protocol import RUNNING
+from moomdp.protocol import RUNNING, TERMINAL
 
 CASES = [
     ("goldmine", {}),
@@ -57,9 +57,7 @@ def test_the_same_seed_and_actions_give_the_env_servers_trajectory(domain):
             assert all(ends.values()) == (servers.done[3] != RUNNING)
             if not zoo.agents:
                 break
-        else:
-            zoo.reset()  # no end within 60 steps: the next episode starts over both
-            servers.done[3] = 1
+        servers.done[3] = TERMINAL  # an episode cut short here: both start the next one
 
 
 def _objects(servers, slot):

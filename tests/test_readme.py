@@ -39,8 +39,9 @@ def test_the_quick_start_commands_work_as_written(tmp_path):
         assert done.returncode == 0, (command, done.stderr)
     assert (tmp_path / "quick" / "curves.png").stat().st_size > 10_000
     climb = (tmp_path / "climb" / "results.csv").read_text().splitlines()
-    dooq = [row.split(",")[4] for row in climb if row.startswith("dooq,") and ",2000," in row]
-    assert dooq == ["41.0"] * 5  # the climbing game's optimum, every trial
+    dooq = [row.split(",")[4] for row in climb if row.startswith("dooq,") and ",5000," in row]
+    iql = [float(row.split(",")[4]) for row in climb if row.startswith("iql,") and ",5000," in row]
+    assert dooq == ["41.0"] * 5 and len(iql) == 5 and max(iql) < 41  # the optimum: DOO-Q's only
 
 
 def test_the_tutorial_domain_runs_as_written(capsys):
