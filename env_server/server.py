@@ -41,8 +41,8 @@ RESEND = 1.0
 agent (those that answered answer the same again): a message lost on the way then
 costs a second instead of the run. Each further wait for the same tick is twice the
 last (resends after 1, 3, 7, 15 s...): answers that are only late, such as those of
-DQL's agents growing their gigabyte Q-tables (up to 12 s in the experiment, when all
-three grew at once on two cores), get a few resends, not one a second."""
+DQL's agents growing their gigabyte Q-tables at the same tick, get a few resends, not
+one a second."""
 
 
 class TrialHandle:

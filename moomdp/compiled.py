@@ -5,9 +5,8 @@ By default numba compiles each one just in time, and caches the machine code on 
 An agent node asks for the ahead-of-time build instead, with :func:`load_ahead_of_time`.
 That build is the extension module ``moomdp._kernels``. ``pip install`` compiles it
 with ``numba.pycc`` when the machine has a C compiler (see :mod:`moomdp.aot`). Loading
-it needs neither numba nor LLVM: numba's modules, and the pages of LLVM that loading
-cached machine code touches, took a just-in-time agent's peak RSS to 174 MiB, against
-67 MiB without them.
+it needs neither numba nor LLVM, whose modules and pages more than double an agent's
+peak memory (docs/performance.md has the figures).
 
 In that mode:
 - each kernel named in :data:`EXPORTS` is the compiled module's function, behind a

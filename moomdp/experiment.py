@@ -41,17 +41,14 @@ cores busy."""
 PAIRED = 0
 """``workers`` of a distributed experiment by default: one run at a time, and a run of a
 single agent node (SAQL's) beside it. A lockstep tick costs about the same whatever its
-batch, so a distributed run takes every trial of its algorithm (70 DOO-Q trials in
-391 s, against about 40 min in chunks of 10; DQL's 70 in one run peak at 3.1 GB per
-agent). Two runs of three agents at once gain nothing on two cores (two DQL runs ran
-at half speed each), but a SAQL run, three processes and one of them an agent, fits
-beside one: beside DQL's run it saved 7-9% of the pair's time, beside DOO-Q's and DQL's
-shared run 0-14% (docs/performance.md)."""
+batch, so a distributed run takes every trial of its algorithm, which costs one run's
+ticks instead of one per chunk. Two runs of three agents at once gain nothing on two
+cores, but a SAQL run, three processes and one of them an agent, fits beside one
+(docs/performance.md has the figures)."""
 SIDE_BY_SIDE_SPIN_MS = 0.0
 """``--spin-ms`` of a distributed experiment's runs when more than one can run at once
 (:data:`PAIRED` included), unless given: a process that polls for its next message
-holds a core the run beside it could use. Sleeping between messages instead, the
-paper's experiment took 34.5 and 36.1 min against 46.5 (docs/performance.md)."""
+holds a core the run beside it could use (docs/performance.md has the figures)."""
 
 CHECKED = (
     "## What was checked\n\n"

@@ -154,12 +154,11 @@ class ZenohBus(Bus):
     interpreter lock on Zenoh's callback thread to put them in the :class:`Inbox`, so
     all of them keep one order. A stream's samples wait in a Zenoh channel that
     :meth:`dispatch` reads directly: no thread hop and no lock handed over per sample
-    (a fan-out to three processes and back through a router went from about 460 to
-    395 µs). Nothing wakes the dispatching thread for them, so it naps ``NAP`` at a
-    time while it waits. A bus that does not poll (``spin`` 0) therefore takes its
-    streams' samples through the callback too, which wakes it at once: it sleeps
-    between samples instead of polling, the better choice when two runs share the
-    cores (docs/performance.md).
+    (docs/performance.md has what that saves). Nothing wakes the dispatching thread for
+    them, so it naps ``NAP`` at a time while it waits. A bus that does not poll
+    (``spin`` 0) therefore takes its streams' samples through the callback too, which
+    wakes it at once: it sleeps between samples instead of polling, the better choice
+    when two runs share the cores.
     """
 
     def __init__(self, config: zenoh.Config, spin: float = SPIN) -> None:

@@ -20,7 +20,7 @@ def python_blocks(heading: str) -> list[str]:
 
 
 def test_the_readme_is_a_guide_with_the_expected_headings():
-    assert len(README.splitlines()) <= 260
+    assert len(README.splitlines()) <= 250
     headings = re.findall(r"^## (.*)$", README, re.M)
     for wanted in ("Quick start", "Running the components yourself", "Define your own domain",
                    "Python API", "The experiment against the paper", "Read more"):  # fmt: skip
