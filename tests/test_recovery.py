@@ -31,7 +31,17 @@ def start(router, tmp_path, run_id, run=RUN):
     return cmds, {name: spawn(*cmd) for name, cmd in cmds.items()}
 
 
-@pytest.mark.parametrize("victim", ["miner-1", "env-server", "orchestrator"])
+@pytest.mark.parametrize(
+    "victim",
+    [
+        # an agent killed and resumed is also tested through `moomdp run`'s supervisor and
+        # with access control; the orchestrator, while it writes checkpoints: these two
+        # variants run with -m slow
+        pytest.param("miner-1", marks=pytest.mark.slow),
+        "env-server",
+        pytest.param("orchestrator", marks=pytest.mark.slow),
+    ],
+)
 def test_sigkill_and_restart_gives_the_results_of_a_clean_run(router, tmp_path, clean_csv, victim):
     cmds, procs = start(router, tmp_path, f"kill-{victim}")
     time.sleep(6)
