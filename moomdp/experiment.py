@@ -30,10 +30,9 @@ from moomdp.plotting import plot_metric, reference_curves
 from moomdp.results import Row, curves, read_results, write_results
 
 CHECKPOINTS = (700, 1700, 5000)
-LONGEST_FIRST = ("dql", "dooq", "maql", "saql")
-"""The algorithms by the wall time of a chunk of the paper's run, longest first (DQL's
-trials take about 850k steps, DOO-Q's and MAQL's about 330k, SAQL's 590k of cheap
-single moves)."""
+LONGEST_FIRST = ("dql", "dooq", "iql", "maql", "saql")
+"""The algorithms by the wall time of a chunk of Goldmine's paper run, longest first
+(DQL's trials take the most steps, SAQL's are cheap single moves)."""
 
 LOOPBACK_CHUNK, LOOPBACK_WORKERS = 10, 2
 """Trials per loopback run, and runs at once: small chunks, two at a time, keep both
@@ -262,7 +261,7 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
         "(disjoint): the two intervals do not overlap: a real difference; *What was checked* below",
         "says what could cause it.",
         "",
-    ]
+    ] if goldmine else [f"# Results on {base.domain} (mean ± 95% CI over trials)", ""]
     for metric in ("discounted_return", "steps"):
         ours, theirs = curves(rows, metric), ref[metric]
         lines += [

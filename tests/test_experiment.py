@@ -124,3 +124,21 @@ def test_experiment_runs_resumes_and_reports(tmp_path):
     assert float(cost[-1].split("|")[2]) < 100  # the stale chunk is neither merged nor counted
     assert again.stdout.count("done before") == 3 and "saql trials 2-2 done in" in again.stdout
     assert read_results(tmp_path / "results.csv") == rows
+
+
+def test_an_experiment_on_another_domain_has_no_paper_columns(tmp_path):
+    """The climbing game: the same chunks and merge, no Table II and no published curves
+    (they are Goldmine's)."""
+    args = ["--domain", "climbing", "--algorithms", "dooq,iql", "--trials", "2", "--episodes", "40",
+            "--eval-every", "20", "--loopback", "--chunk", "1"]  # fmt: skip
+    done = moomdp("experiment", *args, "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    rows = read_results(tmp_path / "results.csv")
+    config = RunConfig(domain="climbing", algorithm="iql", trials=2, episodes=40, eval_every=20)
+    alone = run_loopback(config).rows
+    assert [r for r in rows if r.algorithm == "iql"] == alone
+    assert not (tmp_path / "table2.md").exists()
+    summary = (tmp_path / "summary.md").read_text()
+    assert "| iql | 40 |" in summary and "What was checked" not in summary
+    dooq = [line.split("|") for line in summary.splitlines() if line.startswith("| dooq | 40 |")]
+    assert [cells[5] for cells in dooq] == [" - "] * 2  # no original to stand beside
