@@ -67,6 +67,12 @@ def _add_experiment(p: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="a parameter of the domain, repeatable (moomdp domains lists them)",
     )
+    p.add_argument(
+        "--domain-args",
+        type=Path,
+        metavar="FILE",
+        help="the domain's parameters as a JSON object; --domain-arg flags override it",
+    )
     for flag, (name, typ, help_) in DOMAIN_ALIASES.items():
         p.add_argument(flag, dest=f"alias_{name}", type=typ, help=f"{help_}: --domain-arg {name}=VALUE")
     p.add_argument(
@@ -229,13 +235,30 @@ def _domain_args(items: list[str]) -> dict[str, str]:
     return domain_args
 
 
+def _domain_args_file(path: Path | None) -> dict:
+    """``--domain-args FILE``: a JSON object of the domain's parameters ({} without one).
+
+    Raises:
+        ConfigError: the file cannot be read, or is not a JSON object.
+    """
+    if path is None:
+        return {}
+    try:
+        values = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"--domain-args {path}: {exc}") from None
+    if not isinstance(values, dict):
+        raise ConfigError(f"--domain-args {path}: not a JSON object of parameter names and values")
+    return values
+
+
 def config_from_args(args: argparse.Namespace) -> RunConfig:
     """The run configuration that the flags give.
 
     Raises:
         ConfigError: a flag's value, or the configuration, cannot run.
     """
-    domain_args = _domain_args(args.domain_arg)
+    domain_args = {**_domain_args_file(args.domain_args), **_domain_args(args.domain_arg)}
     for flag, (name, *_) in DOMAIN_ALIASES.items():
         value = getattr(args, f"alias_{name}")
         if value is not None:

@@ -216,3 +216,21 @@ def test_a_garbled_zenoh_runtime_variable_prints_one_line_not_a_rust_panic():
     assert done.returncode == 1
     assert "check the ZENOH_* environment variables" in one_line_error(done, done.stderr)
     assert "panicked at" not in done.stderr and "backtrace" not in done.stderr, done.stderr
+
+
+def test_domain_parameters_from_a_file_that_flags_override(tmp_path):
+    from moomdp.cli import config_from_args, parser
+
+    given = tmp_path / "pursuit.json"
+    given.write_text('{"grid": 6, "preys": 2}')
+    flags = ["run", "--domain", "pursuit", "--domain-args", str(given), "--domain-arg", "grid=7"]
+    args = parser().parse_args(flags)
+    assert config_from_args(args).domain_args == {"grid": 7, "preys": 2, "leap_prob": 0.8}
+    given.write_text("[1]")
+    done = moomdp("run", "--loopback", "--domain-args", str(given))
+    assert one_line_error(done, done.stderr) == (
+        f"moomdp run: error: --domain-args {given}: not a JSON object of parameter names and values"
+    )
+    done = moomdp("run", "--loopback", "--domain-args", str(tmp_path / "none.json"))
+    missing = f"moomdp run: error: --domain-args {tmp_path}/none.json:"
+    assert one_line_error(done, done.stderr).startswith(missing)
