@@ -77,10 +77,9 @@ class MoomdpParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self._by_id = {a.id: a for a in self.domain.agents}
         self._classes = [c.name for c in self.domain.classes]
-        sizes = {name: len(self.codec.values[name]) for name in self._classes}
-        self._sizes = sizes
+        self._sizes = {name: len(self.codec.values[name]) for name in self._classes}
         self.state_space = spaces.MultiDiscrete(
-            [sizes[name] for name in self._classes for _ in range(self.codec.counts[name])]
+            [self._sizes[name] for name in self._classes for _ in range(self.codec.counts[name])]
         )
         self._rng: random.Random | None = None
         self._base: dict | None = None
@@ -130,11 +129,8 @@ class MoomdpParallelEnv(ParallelEnv):
             self.agents = []
         return observations, rewards, terminations, truncations, infos
 
-    def _codes(self) -> dict[str, list[int]]:
-        return self.codec.code(self._state)
-
     def _observations(self) -> dict[str, np.ndarray]:
-        codes = self._codes()
+        codes = self.codec.code(self._state)
         if self.observation == "objects":
             flat = self._flat(codes)
             return {a: flat.copy() for a in self.agents}
@@ -149,7 +145,7 @@ class MoomdpParallelEnv(ParallelEnv):
         return np.array([c for name in self._classes for c in codes[name]], np.int64)
 
     def state(self) -> np.ndarray:
-        return self._flat(self._codes())
+        return self._flat(self.codec.code(self._state))
 
     def render(self) -> str | None:
         if self.render_mode != "ansi" or self._state is None:

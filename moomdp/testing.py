@@ -58,14 +58,10 @@ def check_domain(domain: Domain, transitions: int = 2000, seed: int = 0) -> int:
         for _ in range(MAX_STEPS):
             joint = _joint(domain, rng)
             where = f"state {state} and joint action {joint}"
-            before = copy.deepcopy(state)
-            draws = rng.getstate()
+            before, again, twin = copy.deepcopy(state), copy.deepcopy(state), _twin(rng)
             reward = domain.step(state, joint, rng)
-            after_draws = rng.getstate()
-            again = copy.deepcopy(before)
-            twin = random.Random()
-            twin.setstate(draws)
-            if domain.step(again, joint, twin) != reward or again != state or twin.getstate() != after_draws:
+            replayed = domain.step(again, joint, twin)
+            if replayed != reward or again != state or twin.getstate() != rng.getstate():
                 raise DomainCheckError(
                     f"{domain.name}: step is not determined by its generator, from {where}"
                 )
@@ -147,16 +143,11 @@ def _start(domain: Domain, base: State, rng: random.Random) -> State:
     if domain.episode_start(copy.deepcopy(kept), twin) != state:
         raise DomainCheckError(f"{domain.name}: episode_start is not determined by its generator")
     _check_state(domain, domain.codec(), state, "episode_start")
-    for objs in state.values():
-        for o in objs:
-            o.append(None)  # a change to the start must not reach the base
-    if base != kept:
+    lists = {id(objs) for objs in base.values()} | {id(o) for objs in base.values() for o in objs}
+    if any(id(objs) in lists or any(id(o) in lists for o in objs) for objs in state.values()):
         raise DomainCheckError(
             f"{domain.name}: episode_start's state shares object lists with the base state"
         )
-    for objs in state.values():
-        for o in objs:
-            o.pop()
     return state
 
 
