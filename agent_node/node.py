@@ -7,6 +7,7 @@ learner that must observe them (MAQL), which the state messages carry.
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from collections.abc import Callable, Sequence
@@ -15,7 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from moomdp.agent import Entries, LearningAgent, objects
+from moomdp import learner
+from moomdp.agent import Entries, HostedAgent, LearningAgent, TrialAgent, objects
+from moomdp.algorithms import hosted
 from moomdp.bus import Bus
 from moomdp.component import Participant, RunError
 from moomdp.config import RunConfig
@@ -36,10 +39,25 @@ the env server sends a tick's state again after 1 s without every answer, and th
 says why the answer was late (DQL's tables, gigabytes by the end, take seconds)."""
 
 
+def _learner_failure_ends_run(method: Callable) -> Callable:
+    """A method of the node's that runs learners' code: a learner of one's own that
+    fails (a LearnerError) ends the run, with its traceback in the log."""
+
+    @functools.wraps(method)
+    def call(self: AgentNode, *args: Any) -> Any:
+        try:
+            return method(self, *args)
+        except learner.LearnerError as exc:
+            self.log.error("%s", exc, exc_info=exc.__cause__)
+            raise RunError(str(exc)) from None
+
+    return call
+
+
 class AgentTrial:
     """What the node keeps per trial: its slot of the agent of its algorithm."""
 
-    def __init__(self, agent: LearningAgent, slot: int) -> None:
+    def __init__(self, agent: TrialAgent, slot: int) -> None:
         self.agent, self.slot = agent, slot
 
     def snapshot(self) -> dict[str, Any]:
@@ -50,20 +68,35 @@ class AgentTrial:
 
 
 class AgentNode(Participant):
-    """Agent ``agent_id`` (one of the domain's agents, or ``saql``) of run ``run_id``."""
+    """Agent ``agent_id`` (one of the domain's agents, or ``saql``) of run ``run_id``.
+
+    ``learners``: the learners of your own (``MODULE:CLASS``) it may run; it imports
+    them now, and never one that only the run configuration names.
+
+    Raises:
+        LearnerError: one of ``learners`` cannot be loaded.
+    """
 
     role = "agent"
 
     def __init__(
-        self, bus: Bus, run_id: str, agent_id: str, timeout: float = 30.0, state_dir: Path | None = None
+        self,
+        bus: Bus,
+        run_id: str,
+        agent_id: str,
+        timeout: float = 30.0,
+        state_dir: Path | None = None,
+        learners: Sequence[str] = (),
     ) -> None:
         self.ident = agent_id
+        self.learner_classes = {spec: learner.load(spec) for spec in learners}
         super().__init__(bus, run_id, timeout, state_dir)
         self.last_tick = 0
         self.last_reply = b""  # the answer to last_tick, sent again if its state comes again
         self.action_key = self.keys.action(agent_id)
         bus.subscribe(self.keys.state, self._on_state, stream=True)
 
+    @_learner_failure_ends_run
     def configure(self, config: RunConfig) -> None:
         if self.ident not in config.agent_ids:
             raise RunError(
@@ -73,9 +106,20 @@ class AgentNode(Participant):
         self.codec = config.domain_model.codec()
         self.n_agents = len(config.domain_model.agents)
         self.radix = len(config.domain_model.agents[0].actions)  # of a joint action (MAQL: agents alike)
-        self.agents = [LearningAgent(config, self.ident, a) for a in config.algorithms]
+        self.agents = [self._agent(config, a) for a in config.algorithms]
         self.first, self.period = config.first_trial, config.trials  # trials of each algorithm
         self.trials = {t: self._place(t) for t in config.trial_numbers}
+
+    def _agent(self, config: RunConfig, algorithm: str) -> TrialAgent:
+        """This agent's learners of ``algorithm``."""
+        if not hosted(algorithm):
+            return LearningAgent(config, self.ident, algorithm)
+        if algorithm not in self.learner_classes:
+            raise RunError(
+                f"run {config.run_id} runs the learner {algorithm}, which {self.ident} was not "
+                f"started with: start it with --learner {algorithm}"
+            )
+        return HostedAgent(config, self.ident, algorithm, self.learner_classes[algorithm])
 
     def new_trial(self, trial: int) -> AgentTrial:
         handle = self._place(trial)
@@ -88,6 +132,11 @@ class AgentNode(Participant):
                 self.trials[trial].agent.release(self.trials[trial].slot)
         super().release(trials)
 
+    @_learner_failure_ends_run
+    def snapshot(self) -> dict:
+        return super().snapshot()
+
+    @_learner_failure_ends_run
     def restore(self, state: dict, tick_base: int) -> None:
         super().restore(state, tick_base)
         for trial in self.released:
@@ -102,6 +151,7 @@ class AgentNode(Participant):
     def rewind(self, tick_base: int) -> None:
         self.last_tick, self.last_reply = tick_base, b""
 
+    @_learner_failure_ends_run
     def _on_state(self, key: str, payload: bytes) -> None:
         if self.config is None:
             self.rejections.add(key, "state before the configuration")
@@ -128,15 +178,7 @@ class AgentNode(Participant):
             self.rejections.add(key, exc.reason)
             return
         actions, sizes = np.empty(n, np.uint8), np.empty(n, np.uint32)
-        if len(parts) == 1:  # check and learn in one call: each call has a fixed cost
-            ((agent, mine),) = parts
-            fault = self._timed(tick, agent, agent.observe, entries, mine, joint[0], actions, sizes)
-        else:
-            # every agent checks its entries before any learns: a bad tick changes nothing
-            fault = next(filter(None, (agent.check(entries, mine) for agent, mine in parts)), "")
-            if not fault:
-                for (agent, mine), u in zip(parts, joint):
-                    self._timed(tick, agent, agent.learn, entries, mine, u, actions, sizes)
+        fault = self._learn(tick, entries, parts, joint, actions, sizes)
         if fault:
             self.rejections.add(key, fault)
             return
@@ -145,23 +187,42 @@ class AgentNode(Participant):
         self.last_reply = encode("action", self.keys.run_id, agent=self.ident, tick=tick, **reply)
         self.bus.publish(self.action_key, self.last_reply)
 
-    def _timed(
-        self, tick: int, agent: LearningAgent, learn: Callable[..., str | None], *args: Any
-    ) -> str | None:
+    def _learn(
+        self,
+        tick: int,
+        entries: Entries,
+        parts: list[tuple[TrialAgent, np.ndarray]],
+        joint: list[np.ndarray | None],
+        actions: np.ndarray,
+        sizes: np.ndarray,
+    ) -> str:
+        """Each agent's entries to it, their actions and table sizes to ``actions`` and
+        ``sizes``; returns "", or the fault of a tick that changed nothing."""
+        if len(parts) == 1:  # check and learn in one call: each call has a fixed cost
+            ((agent, mine),) = parts
+            return self._timed(tick, agent, agent.observe, entries, mine, joint[0], actions, sizes)
+        # every agent checks its entries before any learns: a bad tick changes nothing
+        fault = next(filter(None, (agent.check(entries, mine) for agent, mine in parts)), "")
+        if not fault:
+            for (agent, mine), u in zip(parts, joint):
+                self._timed(tick, agent, agent.learn, entries, mine, u, actions, sizes)
+        return fault
+
+    def _timed(self, tick: int, agent: TrialAgent, learn: Callable[..., Any], *args: Any) -> Any:
         """``learn(*args)``, one of ``agent``'s, saying when its Q-tables grew and how long
         that took; returns its result."""
-        rows, start = agent.table.capacity, time.monotonic()
+        rows, start = agent.capacity, time.monotonic()
         result = learn(*args)
-        if agent.table.capacity != rows:
+        if agent.capacity != rows:
             took = time.monotonic() - start
             self.log.log(
                 logging.WARNING if took >= SLOW else logging.INFO,
                 "its %s Q-tables grew to %d rows in tick %d, which took %.1f s",
-                agent.algorithm, agent.table.capacity, tick, took,
+                agent.algorithm, agent.capacity, tick, took,
             )  # fmt: skip
         return result
 
-    def _parts(self, trials: np.ndarray) -> list[tuple[LearningAgent, np.ndarray]]:
+    def _parts(self, trials: np.ndarray) -> list[tuple[TrialAgent, np.ndarray]]:
         """Each agent (one per algorithm) with the positions of its entries in the tick.
 
         Raises:

@@ -1,6 +1,8 @@
 """One agent's learners of one algorithm over all the trials its node runs: κ, the
 learner and the transitions it waits to learn from, per trial slot (trial number minus
-the first of the algorithm's trials on the wire).
+the first of the algorithm's trials on the wire). :class:`LearningAgent` is a built-in
+learner in compiled kernels, :class:`HostedAgent` a learner of your own
+(:mod:`moomdp.learner`); both check a tick's entries the same way first.
 
 A tick's entries go through two compiled steps: :func:`check_entries`, which refuses a
 tick with an entry that is not the next one of a known trial before anything changes,
@@ -25,9 +27,10 @@ from moomdp.algorithms import ALPHA, DOOQ_RULE, roles
 from moomdp.codec import StateCodec
 from moomdp.compiled import kernel
 from moomdp.config import RunConfig
+from moomdp.learner import Learner, LearnerError, Observation, Setting
 from moomdp.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
 from moomdp.qtable import EMPTY, QTable, add, find
-from moomdp.seeding import generator
+from moomdp.seeding import generator, numpy_generator
 
 # columns of LearningAgent.track: the last (episode, step) observed, the (s̃, a) still
 # to learn from (PREV_ROW EMPTY: none), and the last tick with an entry of the trial (a
@@ -78,40 +81,25 @@ def objects(codec: StateCodec, arrays: Mapping[str, np.ndarray]) -> np.ndarray:
     return np.concatenate([arrays[name] for name in codec.counts], axis=1, dtype=CODE)
 
 
-class LearningAgent:
+class TrialAgent:
     """Agent ``agent_id``'s learners of ``algorithm`` (by default the run's first) in
-    every trial of ``config``, following Algorithm 1 step by step. A MAQL learner
-    learns from the joint action u_{k-1} instead of its own a_{k-1}."""
+    every trial of ``config``, whatever learns: which trials are its, where each one
+    stands, and the check of a tick's entries against that."""
 
     def __init__(self, config: RunConfig, agent_id: str, algorithm: str | None = None) -> None:
         algorithm = algorithm or config.algorithms[0]
         domain = config.domain_model
-        role = roles(algorithm, domain)[config.agent_ids.index(agent_id)]
+        self.role = role = roles(algorithm, domain)[config.agent_ids.index(agent_id)]
         self.codec = codec = domain.codec()
         self.agent_id, self.algorithm, self.seed = agent_id, algorithm, config.seed
         self.first_trial = config.first_trial
         # on the wire the a-th algorithm's trial i is first_trial + a * trials + i
         self.first = config.first_trial + config.algorithms.index(algorithm) * config.trials
-        slots = config.trials
-        self.observes_joint = joint = role.observes_joint
-        n_agents, radix = len(domain.agents), len(domain.agents[0].actions)  # MAQL: agents alike
-        table_actions = radix**n_agents if joint else role.n_actions
+        self.slots = config.trials
+        self.observes_joint = role.observes_joint
         counts = [codec.counts[c.name] for c in domain.classes]
-        # MAQL's rows are sparse: a state sees a handful of its 125 joint actions
-        self.table = QTable(sum(counts), table_actions, slots, sparse=joint)
-        self.mt, self.pos = mt19937.streams(slots)
-        self.track = np.zeros((slots, 5), np.int64)
-        self.released = np.zeros(slots, np.bool_)
-        ints = {
-            RULE: OPTIMISTIC if algorithm in DOOQ_RULE else Q_LEARNING,
-            VIEW: role.view,
-            N_MOVES: role.n_actions,
-            PLACE: radix ** (n_agents - 1 - role.agents[0]) if joint else 1,
-            RADIX: radix if joint else 0,
-            SPARSE: joint,
-            N_TABLE: table_actions,
-        }
-        self.ints = np.array([ints[i] for i in range(len(ints))], np.int64)
+        self.track = np.zeros((self.slots, 5), np.int64)
+        self.released = np.zeros(self.slots, np.bool_)
         ends = np.cumsum(counts)
         self.layout = np.array(
             [(end - n, end, c.name in role.abstracted) for c, n, end in zip(domain.classes, counts, ends)],
@@ -119,22 +107,26 @@ class LearningAgent:
         ).reshape(-1, 3)
         self.limits = np.repeat([len(codec.values[c.name]) for c in domain.classes], counts).astype(np.int64)
         self.class_of_column = np.repeat([c.name for c in domain.classes], counts).tolist()
-        self.floats = np.array([config.gamma, ALPHA, config.epsilon])
         self.ticks = 0
-        for slot in range(slots):
+        self.allocate(config)
+        for slot in range(self.slots):
             self.start(slot)
 
+    def allocate(self, config: RunConfig) -> None:
+        """Set up what learns, for every trial slot, before the slots start."""
+
+    @property
+    def capacity(self) -> int:
+        """Rows its tables hold room for (0 if it keeps none of its own)."""
+        return 0
+
     def start(self, slot: int) -> None:
-        """A fresh trial in ``slot``: empty table, generator (seed, trial, agent)."""
-        self.table.drop(slot)
-        trial = self.first_trial + slot
-        mt19937.load(self.mt, self.pos, slot, generator(self.seed, trial, self.agent_id).getstate())
+        """A fresh trial in ``slot``."""
         self.track[slot] = (-1, -1, EMPTY, 0, 0)
         self.released[slot] = False
 
     def release(self, slot: int) -> None:
         """Forget a finished trial; its entries are refused from now on."""
-        self.table.drop(slot)
         self.released[slot] = True
 
     def check(self, entries: Entries, mine: np.ndarray) -> str:
@@ -152,6 +144,57 @@ class LearningAgent:
         row = entries.objects[fault // N_FAULTS - 1]
         column = int(np.flatnonzero(row >= self.limits)[0])
         return f"bad {self.class_of_column[column]} objects"
+
+    def key(self, objects: Mapping[str, Sequence[int]]) -> tuple[int, ...]:
+        """κ(s, z) of one state in codes, as the codes its rows are stored under."""
+        row = np.array([[code for name in self.codec.counts for code in objects[name]]], CODE)
+        return self._kappa(row, 0)
+
+    def _kappa(self, objects: np.ndarray, i: int) -> tuple[int, ...]:
+        """κ(s, z) of entry ``i`` of a tick's ``objects``."""
+        key = np.empty(objects.shape[1], np.int32)
+        kappa(objects, i, self.role.view, self.layout, key)
+        return tuple(key.tolist())
+
+
+class LearningAgent(TrialAgent):
+    """A built-in learner (DOO-Q or a baseline) in compiled kernels, following
+    Algorithm 1 step by step. A MAQL learner learns from the joint action u_{k-1}
+    instead of its own a_{k-1}."""
+
+    def allocate(self, config: RunConfig) -> None:
+        domain, role, joint = config.domain_model, self.role, self.observes_joint
+        n_agents, radix = len(domain.agents), len(domain.agents[0].actions)  # MAQL: agents alike
+        table_actions = radix**n_agents if joint else role.n_actions
+        # MAQL's rows are sparse: a state sees a handful of its 125 joint actions
+        self.table = QTable(len(self.limits), table_actions, self.slots, sparse=joint)
+        self.mt, self.pos = mt19937.streams(self.slots)
+        ints = {
+            RULE: OPTIMISTIC if self.algorithm in DOOQ_RULE else Q_LEARNING,
+            VIEW: role.view,
+            N_MOVES: role.n_actions,
+            PLACE: radix ** (n_agents - 1 - role.agents[0]) if joint else 1,
+            RADIX: radix if joint else 0,
+            SPARSE: joint,
+            N_TABLE: table_actions,
+        }
+        self.ints = np.array([ints[i] for i in range(len(ints))], np.int64)
+        self.floats = np.array([config.gamma, ALPHA, config.epsilon])
+
+    @property
+    def capacity(self) -> int:
+        return self.table.capacity
+
+    def start(self, slot: int) -> None:
+        """A fresh trial in ``slot``: empty table, generator (seed, trial, agent)."""
+        super().start(slot)
+        self.table.drop(slot)
+        trial = self.first_trial + slot
+        mt19937.load(self.mt, self.pos, slot, generator(self.seed, trial, self.agent_id).getstate())
+
+    def release(self, slot: int) -> None:
+        super().release(slot)
+        self.table.drop(slot)
 
     def learn(
         self,
@@ -195,13 +238,6 @@ class LearningAgent:
         )  # fmt: skip
         return self._fault(fault, entries)
 
-    def key(self, objects: Mapping[str, Sequence[int]]) -> tuple[int, ...]:
-        """κ(s, z) of one state in codes, as the codes its rows are stored under."""
-        key = np.empty(self.table.keys.shape[1], np.int32)
-        row = np.array([[code for name in self.codec.counts for code in objects[name]]], CODE)
-        kappa(row, 0, self.ints[VIEW], self.layout, key)
-        return tuple(key.tolist())
-
     def value(self, slot: int, key: tuple[int, ...], action: int) -> float:
         """Q(s, a) in one trial (0 if never updated), for inspection."""
         row = self.table.lookup(slot, key)
@@ -221,6 +257,113 @@ class LearningAgent:
         self.table.load(slot, snap["table"])
         mt19937.load(self.mt, self.pos, slot, snap["rng"])
         self.track[slot, EPISODE] = snap["episode"]
+
+
+class HostedAgent(TrialAgent):
+    """A learner of your own (:mod:`moomdp.learner`), ``cls``, that ``algorithm``
+    names: one instance per trial, driven entry by entry in Python."""
+
+    def __init__(self, config: RunConfig, agent_id: str, algorithm: str, cls: type[Learner]) -> None:
+        self.cls = cls
+        super().__init__(config, agent_id, algorithm)
+
+    def allocate(self, config: RunConfig) -> None:
+        self.gamma, self.epsilon, self.domain = config.gamma, config.epsilon, config.domain_model
+        self.learners: list[Learner | None] = [None] * self.slots
+
+    def start(self, slot: int) -> None:
+        """A fresh trial in ``slot``: a new learner, generator (seed, trial, agent)."""
+        super().start(slot)
+        trial = self.first_trial + slot
+        rng = numpy_generator(self.seed, trial, self.agent_id)
+        n_actions = self.role.n_actions
+        setting = Setting(self.agent_id, trial, n_actions, self.gamma, self.epsilon, self.domain, rng)
+        self.learners[slot] = self._call(trial, "__init__", self.cls, setting)
+
+    def release(self, slot: int) -> None:
+        super().release(slot)
+        self.learners[slot] = None
+
+    def observe(
+        self,
+        entries: Entries,
+        mine: np.ndarray,
+        joint: np.ndarray | None,
+        actions: np.ndarray,
+        sizes: np.ndarray,
+    ) -> str:
+        """:meth:`check`, then :meth:`learn` if it passed; see :meth:`LearningAgent.observe`."""
+        fault = self.check(entries, mine)
+        if not fault:
+            self.learn(entries, mine, joint, actions, sizes)
+        return fault
+
+    def learn(
+        self,
+        entries: Entries,
+        mine: np.ndarray,
+        joint: np.ndarray | None,
+        actions: np.ndarray,
+        sizes: np.ndarray,
+    ) -> None:
+        """After :meth:`check` passed them: each entry at ``mine`` to its trial's
+        learner, its action and table size to ``actions`` and ``sizes``.
+
+        Raises:
+            LearnerError: a learner raised, or returned what is not one of its actions.
+        """
+        n_actions = self.role.n_actions
+        for i in mine.tolist():
+            slot = int(entries.trials[i]) - self.first
+            learner = self.learners[slot]
+            obs = Observation(
+                int(entries.episode[i]), int(entries.step[i]), bool(entries.evaluation[i]),
+                float(entries.reward[i]), int(entries.done[i]),
+                self._kappa(entries.objects, i), tuple(entries.objects[i].tolist()),
+            )  # fmt: skip
+            self.track[slot, EPISODE], self.track[slot, STEP] = obs.episode, obs.step
+            trial = self.first_trial + slot
+            action = self._call(trial, "observe", learner.observe, obs)
+            size = self._call(trial, "size", learner.size)
+            if obs.done == RUNNING and not (_integer(action) and 0 <= action < n_actions):
+                raise LearnerError(
+                    f"learner {self.algorithm} returned {action!r} in trial {trial} (episode "
+                    f"{obs.episode}, step {obs.step}); {self.agent_id}'s actions are 0 to {n_actions - 1}"
+                )
+            if not (_integer(size) and 0 <= size < 2**32):
+                raise LearnerError(f"learner {self.algorithm}: size() returned {size!r}, not a count")
+            actions[i] = action if obs.done == RUNNING else NO_ACTION
+            sizes[i] = size
+
+    def _call(self, trial: int, what: str, fn: Any, *args: Any) -> Any:
+        """``fn(*args)``, a learner's own code; what it raises, as a LearnerError that
+        says where (the original is its cause)."""
+        try:
+            return fn(*args)
+        except Exception as exc:
+            message = f"learner {self.algorithm} raised in {what} in trial {trial}: {exc!r}"
+            raise LearnerError(message) from exc
+
+    def snapshot(self, slot: int) -> dict[str, Any]:
+        """Between episodes: one trial's learner, generator and last episode."""
+        learner = self.learners[slot]
+        return {
+            "learner": self._call(self.first_trial + slot, "state", learner.state),
+            "rng": learner.setting.rng.bit_generator.state,
+            "episode": int(self.track[slot, EPISODE]),
+        }
+
+    def restore(self, slot: int, snap: dict[str, Any]) -> None:
+        """Inverse of :meth:`snapshot`."""
+        self.start(slot)
+        learner = self.learners[slot]
+        self._call(self.first_trial + slot, "load", learner.load, snap["learner"])
+        learner.setting.rng.bit_generator.state = snap["rng"]
+        self.track[slot, EPISODE] = snap["episode"]
+
+
+def _integer(value: Any) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
 
 
 # The kernels index 2-D arrays element by element and never take a row view such as

@@ -9,11 +9,15 @@ and learns with. Everything else in the runtime is the same for all of them.
            node also receives the joint action on ``joint``
     saql   one node moving every agent, one agent per step; agents with identities,
            the other classes of z as multisets; Q over (agent, action) pairs (alpha 0.2)
+    MODULE:CLASS
+           one node per agent; your own :class:`~moomdp.learner.Learner`, given DOO-Q's
+           κ and the concrete state
 """
 
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 from moomdp.domain import Domain
@@ -25,6 +29,9 @@ so one run can hold trials of each: its ticks, the fixed cost of a distributed r
 then serve them all. Each node holds one :class:`~moomdp.agent.LearningAgent` per
 learner; with MAQL among them, the nodes also receive the joint actions of MAQL's
 trials, and only of those."""
+LEARNER = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*$")
+"""A learner of your own, named ``MODULE:CLASS`` (:mod:`moomdp.learner`); its nodes
+are like independent Q-learning's, so it shares a run with those of SHARE_NODES."""
 DOOQ_RULE = ("dooq", "dql")
 """The learners that use DOO-Q's optimistic update and policy cache; the others
 Q-learning's update with :data:`ALPHA`."""
@@ -64,8 +71,25 @@ class Role:
         raise ValueError("action out of range")
 
 
+def hosted(algorithm: str) -> bool:
+    """Whether ``algorithm`` names a learner of your own rather than a built-in one."""
+    return LEARNER.match(algorithm) is not None
+
+
+def known(algorithm: str) -> bool:
+    """Whether ``algorithm`` is a built-in learner or names one of your own."""
+    return algorithm in ALGORITHMS or hosted(algorithm)
+
+
+def shares_nodes(algorithm: str) -> bool:
+    """Whether ``algorithm`` can share a run with others (see :data:`SHARE_NODES`)."""
+    return algorithm in SHARE_NODES or hosted(algorithm)
+
+
 def unsupported(algorithm: str, domain: Domain) -> str:
     """Why ``domain`` cannot host ``algorithm`` ("" if it can)."""
+    if hosted(algorithm):
+        return ""
     if domain.algorithms is not None and algorithm not in domain.algorithms:
         supported = ", ".join(domain.algorithms)
         return f"domain {domain.name} does not support {algorithm} (it supports {supported})"

@@ -50,7 +50,7 @@ ROUTER_CLOSE_GRACE = 3.0
 """Seconds a stopping router waits for its Zenoh session to close before it exits."""
 
 
-def _add_experiment(p: argparse.ArgumentParser) -> None:
+def _add_experiment(p: argparse.ArgumentParser, learner: bool = True) -> None:
     defaults = RunConfig()
     for flag, (name, typ, help_) in EXPERIMENT_FLAGS.items():
         p.add_argument(
@@ -58,8 +58,11 @@ def _add_experiment(p: argparse.ArgumentParser) -> None:
             dest=name,
             type=typ,
             default=getattr(defaults, name),
-            help=f"{help_} (default: %(default)s)",
+            help=f"{help_} (default: {getattr(defaults, name)})",
         )
+    if learner:
+        p.set_defaults(algorithm=None)  # with --learner alone, the run is the learner's alone
+        _add_learner(p, "a learner of your own (moomdp.learner) to run; with --algorithm, both run")
     p.add_argument(
         "--domain-arg",
         action="append",
@@ -78,6 +81,10 @@ def _add_experiment(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--out", type=Path, default=Path(DEFAULT_OUT), help="output directory (default: %(default)s)"
     )
+
+
+def _add_learner(p: argparse.ArgumentParser, help_: str) -> None:
+    p.add_argument("--learner", action="append", default=[], metavar="MODULE:CLASS", help=help_)
 
 
 def _add_bus(p: argparse.ArgumentParser, run_id: bool = True) -> None:
@@ -128,7 +135,7 @@ def parser() -> argparse.ArgumentParser:
     _add_spin(run)
 
     exp = sub.add_parser("experiment", help="the paper's comparison: several algorithms on the same states")
-    _add_experiment(exp)
+    _add_experiment(exp, learner=False)
     exp.add_argument(
         "--algorithms", default="dooq,dql,maql,saql", help="comma-separated (default: %(default)s)"
     )
@@ -174,6 +181,7 @@ def parser() -> argparse.ArgumentParser:
     agent.add_argument(
         "--agent", required=True, help="agent id: one of the domain's agents (see moomdp domains), or saql"
     )
+    _add_learner(agent, "a learner of your own (moomdp.learner) this node may run, repeatable")
     for p in (env, agent):
         _add_bus(p)
         _add_timeout(p, 60.0)
@@ -266,6 +274,8 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
                 raise ConfigError(f"{flag} is Goldmine's; for domain {args.domain} use --domain-arg")
             domain_args[name] = value
     fields = {name: getattr(args, name) for name, *_ in EXPERIMENT_FLAGS.values()}
+    chosen = [a for a in (args.algorithm, *getattr(args, "learner", ())) if a]
+    fields["algorithm"] = ",".join(chosen) or RunConfig.algorithm
     return RunConfig(**fields, domain_args=domain_args)
 
 
@@ -455,7 +465,8 @@ def _cmd_agent(args: argparse.Namespace) -> None:
     from moomdp.launch import run_on_zenoh
 
     run_on_zenoh(
-        lambda bus: AgentNode(bus, args.run_id, args.agent, args.timeout, args.state_dir), _open_bus(args)
+        lambda bus: AgentNode(bus, args.run_id, args.agent, args.timeout, args.state_dir, args.learner),
+        _open_bus(args),
     )
 
 
@@ -561,6 +572,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; a user's mistake or a failed peer ends with one line on stderr."""
     from moomdp.checkpoint import CheckpointError
     from moomdp.component import RunError
+    from moomdp.learner import LearnerError
     from moomdp.zenoh_bus import BusError
 
     args = parser().parse_args(argv)
@@ -573,7 +585,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         _check_flags(args)
         COMMANDS[args.command](args)
-    except (ConfigError, RunError, BusError, CheckpointError, OSError) as exc:
+    except (ConfigError, RunError, BusError, CheckpointError, LearnerError, OSError) as exc:
         print(f"moomdp {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from moomdp import domains
-from moomdp.algorithms import ALGORITHMS, SHARE_NODES, Role, roles, unsupported
+from moomdp.algorithms import ALGORITHMS, SHARE_NODES, Role, hosted, known, roles, shares_nodes, unsupported
 from moomdp.domain import Domain
 from moomdp.protocol import NO_ACTION
 
@@ -38,9 +38,10 @@ class RunConfig:
     run_id: str = "goldmine"
     """Names the run's key space ``moomdp/<run_id>/**``; must match on every component."""
     algorithm: str = "dooq"
-    """Learner: ``dooq``, or a baseline: ``dql``, ``maql``, ``saql``; or learners that
-    share their nodes (:data:`~moomdp.algorithms.SHARE_NODES`), comma-separated, each on
-    the same trials."""
+    """Learner: ``dooq``, or a baseline: ``dql``, ``iql``, ``maql``, ``saql``, or your
+    own as ``MODULE:CLASS`` (:mod:`moomdp.learner`); or learners that share their nodes
+    (:data:`~moomdp.algorithms.SHARE_NODES` and your own), comma-separated, each on the
+    same trials."""
     trials: int = 5
     """Independent trials (of each algorithm); trial i has its own base state and
     generators, the same for every algorithm."""
@@ -77,13 +78,14 @@ class RunConfig:
         checks = [
             (RUN_ID.match(self.run_id) is not None, "run id must be 1-64 of A-Z a-z 0-9 _ -"),
             (
-                all(a in ALGORITHMS for a in self.algorithms),
-                f"algorithm must be one of {', '.join(ALGORITHMS)}",
+                all(map(known, self.algorithms)),
+                f"algorithm must be one of {', '.join(ALGORITHMS)}, or a learner of your own as MODULE:CLASS",
             ),
             (
                 len(set(self.algorithms)) == len(self.algorithms)
-                and (len(self.algorithms) == 1 or all(a in SHARE_NODES for a in self.algorithms)),
-                f"only {', '.join(SHARE_NODES)} share a run (their nodes are alike: one per agent)",
+                and (len(self.algorithms) == 1 or all(map(shares_nodes, self.algorithms))),
+                f"only {', '.join(SHARE_NODES)} and learners of your own share a run "
+                "(their nodes are alike: one per agent)",
             ),
             (1 <= self.trials <= MAX_TRIALS, f"trials must be between 1 and {MAX_TRIALS:,}"),
             (self.first_trial >= 0, "first-trial must be non-negative"),
@@ -127,6 +129,11 @@ class RunConfig:
     @cached_property
     def algorithms(self) -> tuple[str, ...]:
         return tuple(self.algorithm.split(","))
+
+    @property
+    def hosted_learners(self) -> tuple[str, ...]:
+        """The learners of your own (``MODULE:CLASS``) among the algorithms."""
+        return tuple(filter(hosted, self.algorithms))
 
     @property
     def slots(self) -> int:

@@ -26,9 +26,7 @@ class Environments:
     the decoded state of each trial.
     """
 
-    def __init__(
-        self, domain: Domain, gamma: float, seed: int, first: int, slots: int, period: int
-    ) -> None:
+    def __init__(self, domain: Domain, gamma: float, seed: int, first: int, slots: int, period: int) -> None:
         self.domain, self.gamma, self.seed, self.first, self.period = domain, gamma, seed, first, period
         self.codec = codec = domain.codec()
         self.dynamics = domain.coded(codec)

@@ -253,15 +253,19 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
         alg: (f"{seconds / trials:.1f}", f"{peak:.0f}") if trials else ("-", "-")
         for alg, (seconds, trials, peak) in spent.items()
     }
-    lines = [
-        "# Results beside the original (mean ± 95% CI over trials)",
-        "",
-        "(outside): this project's mean lies outside the original's 95% confidence interval, but the",
-        "two intervals overlap: a gap within what this run's trials can tell apart from chance.",
-        "(disjoint): the two intervals do not overlap: a real difference; *What was checked* below",
-        "says what could cause it.",
-        "",
-    ] if goldmine else [f"# Results on {base.domain} (mean ± 95% CI over trials)", ""]
+    lines = (
+        [
+            "# Results beside the original (mean ± 95% CI over trials)",
+            "",
+            "(outside): this project's mean lies outside the original's 95% confidence interval, but the",
+            "two intervals overlap: a gap within what this run's trials can tell apart from chance.",
+            "(disjoint): the two intervals do not overlap: a real difference; *What was checked* below",
+            "says what could cause it.",
+            "",
+        ]
+        if goldmine
+        else [f"# Results on {base.domain} (mean ± 95% CI over trials)", ""]
+    )
     for metric in ("discounted_return", "steps"):
         ours, theirs = curves(rows, metric), ref[metric]
         lines += [

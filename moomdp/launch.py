@@ -50,7 +50,10 @@ def run_loopback(
         bus = LoopbackBus()
         orchestrator = Orchestrator(bus, config, timeout, progress, where / "checkpoints")
         env = EnvServer(bus, config.run_id, timeout, where / "state")
-        agents = [AgentNode(bus, config.run_id, a, timeout, where / "state") for a in config.agent_ids]
+        agents = [
+            AgentNode(bus, config.run_id, a, timeout, where / "state", config.hosted_learners)
+            for a in config.agent_ids
+        ]
         serve(bus, [orchestrator, env, *agents])
         return orchestrator
 
@@ -149,6 +152,10 @@ def _run_processes(
 ) -> None:
     from moomdp.access import write_secure_setup
     from moomdp.cli import config_flags
+    from moomdp.learner import load
+
+    for spec in config.hosted_learners:  # a typo ends the run here, before any process starts
+        load(spec)
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     port = int(endpoint.rsplit(":", 1)[1])
@@ -169,6 +176,7 @@ def _run_processes(
     routes = ["--listen", endpoint] if access is None else ["--zenoh-config", str(access / "router.json5")]
     common = ["--run-id", config.run_id, "--timeout", str(timeout)]
     state = ["--state-dir", str(out / "state")]
+    learners = [a for spec in config.hosted_learners for a in ("--learner", spec)]
     procs: dict[str, subprocess.Popen] = {}
     try:
         if config.checkpoint_every:
@@ -182,7 +190,7 @@ def _run_processes(
         commands = {
             "env-server": env_server,
             **{
-                agent: ["agent", "--agent", agent, *common, *joins(agent), *bus_flags, *state]
+                agent: ["agent", "--agent", agent, *common, *joins(agent), *bus_flags, *state, *learners]
                 for agent in config.agent_ids
             },
             "orchestrator": [

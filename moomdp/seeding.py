@@ -18,6 +18,15 @@ def generator(seed: int, trial: int, component: str) -> random.Random:
     ``random.Random``: its state is a plain tuple that checkpoints easily, and the
     compiled hot path continues its stream bit for bit (:mod:`moomdp.mt19937`).
     """
-    entropy = [seed, trial, zlib.crc32(component.encode())]
-    (state,) = np.random.SeedSequence(entropy).generate_state(1, dtype=np.uint64)
+    (state,) = _sequence(seed, trial, component).generate_state(1, dtype=np.uint64)
     return random.Random(int(state))
+
+
+def numpy_generator(seed: int, trial: int, component: str) -> np.random.Generator:
+    """The generator of ``component`` in ``trial`` as numpy's, for a learner of your
+    own (:mod:`moomdp.learner`); a stream of its own, not :func:`generator`'s."""
+    return np.random.default_rng(_sequence(seed, trial, component).spawn(1)[0])
+
+
+def _sequence(seed: int, trial: int, component: str) -> np.random.SeedSequence:
+    return np.random.SeedSequence([seed, trial, zlib.crc32(component.encode())])
