@@ -50,6 +50,17 @@ def test_the_tutorial_domain_runs_as_written(capsys):
     assert "Row(algorithm='dooq'" in capsys.readouterr().out
 
 
+def test_the_learner_example_runs_as_written_from_the_repositorys_root(tmp_path):
+    line = next(x for x in section("Your own learner").splitlines() if x.strip().startswith("moomdp run"))
+    short = line.replace("--trials 10 --episodes 2000", "--trials 1 --episodes 20 --eval-every 10")
+    command = shlex.split(short)
+    command[command.index("--out") + 1] = str(tmp_path)
+    done = moomdp(*command[1:], cwd=Path(__file__).resolve().parents[1])
+    assert done.returncode == 0, done.stderr
+    algorithms = {row.split(",")[0] for row in (tmp_path / "results.csv").read_text().splitlines()[1:]}
+    assert algorithms == {"dooq", "examples.hysteretic:HystereticQ"}
+
+
 def test_the_python_api_example_runs(tmp_path):
     (code,) = python_blocks("Python API")
     small = code.replace("trials=5, episodes=300", "trials=2, episodes=20, eval_every=10")
