@@ -1,5 +1,5 @@
-"""Adds ``moomdp._kernels``, the agent's kernels compiled ahead of time
-(:mod:`moomdp.aot`), where the machine has a C compiler. Without one the package
+"""Adds ``moomdp.learners._kernels``, the agent's kernels compiled ahead of time
+(:mod:`moomdp.learners.aot`), where the machine has a C compiler. Without one the package
 installs all the same, and numba compiles the kernels just in time. The project's
 metadata is in pyproject.toml."""
 
@@ -13,7 +13,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 def kernels() -> list:
     try:
-        from moomdp.aot import compiler
+        from moomdp.learners.aot import compiler
 
         extension = compiler().distutils_extension()
     except Exception as exc:  # a build without the kernels still gives a working package

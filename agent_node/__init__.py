@@ -1,1 +1,2 @@
-"""agent_node process: see the package modules."""
+"""``python -m agent_node`` is ``moomdp agent``: one agent node, whose component is
+:mod:`moomdp.runtime.agent_node`."""

@@ -16,7 +16,7 @@ import statistics
 
 from bench import distributed
 
-from moomdp.config import RunConfig
+from moomdp.core.config import RunConfig
 
 CONFIGS = {1: RunConfig(trials=1, episodes=100), 70: RunConfig(trials=70, episodes=20)}
 

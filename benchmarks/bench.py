@@ -40,11 +40,11 @@ import time
 import timeit
 from pathlib import Path
 
-from moomdp import compiled
-from moomdp.codec import StateCodec
-from moomdp.config import RunConfig
-from moomdp.launch import free_port, run_loopback, run_processes
-from moomdp.protocol import STATE_COLUMNS, column_bytes, encode
+from moomdp.app.launch import free_port, run_loopback, run_processes
+from moomdp.core import compiled
+from moomdp.core.codec import StateCodec
+from moomdp.core.config import RunConfig
+from moomdp.core.protocol import STATE_COLUMNS, column_bytes, encode
 
 PING, PONG = "bench/ping", "bench/pong"
 
@@ -61,7 +61,7 @@ def step_message_size() -> int:
 
 def pong(endpoint: str, ident: str) -> None:
     """A far end of the round trip: echo every ping on its own key until told to stop."""
-    from moomdp.zenoh_bus import ZenohBus, zenoh_config
+    from moomdp.runtime.zenoh_bus import ZenohBus, zenoh_config
 
     bus = ZenohBus(zenoh_config("client", [endpoint]))
     done = []
@@ -77,7 +77,7 @@ def pong(endpoint: str, ident: str) -> None:
 def round_trip_floor(n: int, echoes: int = 1) -> tuple[float, int]:
     """Median round trip (s) between this process, which routes, and ``echoes`` echo
     processes (a round ends when all have answered), and the payload's size."""
-    from moomdp.zenoh_bus import ZenohBus, zenoh_config
+    from moomdp.runtime.zenoh_bus import ZenohBus, zenoh_config
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     bus = ZenohBus(zenoh_config("router", listen=[endpoint]))
@@ -194,7 +194,7 @@ def scaling(episodes: int) -> list[tuple[str, int, int, int, float, float]]:
 
 def loopback_with_memory(config: RunConfig) -> tuple[dict, int]:
     """Loopback run; also the Q-table bytes of miner-0 at the end of the trial."""
-    from agent_node.node import AgentNode
+    from moomdp.runtime.agent_node import AgentNode
 
     held = {}
     release = AgentNode.release

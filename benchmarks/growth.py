@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from moomdp.qtable import CELLS, EMPTY, ROWS, QTable, rehash
+from moomdp.learners.qtable import CELLS, EMPTY, ROWS, QTable, rehash
 
 BATCH = 200_000
 

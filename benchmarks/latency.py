@@ -22,9 +22,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-from moomdp.cli import config_flags
-from moomdp.config import RunConfig
-from moomdp.launch import cli_process, free_port, wait_for_port
+from moomdp.app.cli import config_flags
+from moomdp.app.launch import cli_process, free_port, wait_for_port
+from moomdp.core.config import RunConfig
 
 HERE = Path(__file__).resolve().parent
 PROXY = HERE.parent / "tests" / "delay_proxy.py"

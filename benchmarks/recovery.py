@@ -23,7 +23,7 @@ import threading
 import time
 from pathlib import Path
 
-from moomdp.launch import cli_process, free_port, wait_for_port
+from moomdp.app.launch import cli_process, free_port, wait_for_port
 
 RUN = ["--trials", "2", "--episodes", "400", "--eval-every", "100", "--checkpoint-every", "10"]
 

@@ -1,1 +1,2 @@
-"""env_server process: see the package modules."""
+"""``python -m env_server`` is ``moomdp env-server``: the env server, whose component is
+:mod:`moomdp.runtime.env_server`."""

@@ -1,5 +1,5 @@
 """Hysteretic Q-learning (Matignon, Laurent and Le Fort-Piat, IROS 2007) as a learner of
-your own: an example of :mod:`moomdp.learner`, outside the package.
+your own: an example of :mod:`moomdp.learners.learner`, outside the package.
 
 Each agent learns Q(κ, a) over its own actions only, like independent Q-learning, but
 with two learning rates: ``ALPHA`` when an update raises a value and the smaller
@@ -17,7 +17,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from moomdp.learner import RUNNING, TERMINAL, Learner, Observation, Setting
+from moomdp import Learner, Observation, Setting
+from moomdp.learners.learner import RUNNING, TERMINAL
 
 ALPHA = 0.1
 """Learning rate of an update that raises a value."""

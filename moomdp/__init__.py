@@ -8,8 +8,14 @@ The Python API::
     rows = moomdp.run(config)                       # every component in this process
     rows = moomdp.run(config, mode="processes")     # one OS process each, over Zenoh
 
-``moomdp.domains`` is the registry (``get``, ``register``, ``names``) and
-``moomdp.domain.Domain`` the interface a new domain implements.
+``moomdp.domains`` is the registry (``get``, ``register``, ``names``),
+:class:`Domain` the interface a new domain implements and :class:`Learner` the one a
+learner of your own does.
+
+The package's layers, each importing only those before it: ``core`` (the formalism,
+the domain interface, the wire format, the configuration), ``domains``, ``learners``,
+``runtime`` (the bus and the components), ``app`` (the command and its helpers);
+``testing`` and ``pettingzoo`` serve domain authors and the MARL ecosystem.
 """
 
 from __future__ import annotations
@@ -18,13 +24,25 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from moomdp import domains
-from moomdp.config import ConfigError, RunConfig
+from moomdp.core.config import ConfigError, RunConfig
+from moomdp.core.domain import Agent, Domain
+from moomdp.learners.learner import Learner, Observation, Setting
 
 if TYPE_CHECKING:
-    from moomdp.results import Row
+    from moomdp.core.results import Row
 
 __version__ = "0.1.0"
-__all__ = ["ConfigError", "RunConfig", "domains", "run"]
+__all__ = [
+    "Agent",
+    "ConfigError",
+    "Domain",
+    "Learner",
+    "Observation",
+    "RunConfig",
+    "Setting",
+    "domains",
+    "run",
+]
 MODES = ("loopback", "processes")
 
 
@@ -47,15 +65,15 @@ def run(
     """
     import tempfile
 
-    from moomdp.launch import run_loopback, run_processes
-    from moomdp.results import read_results
+    from moomdp.app.launch import run_loopback, run_processes
+    from moomdp.core.results import read_results
 
     if mode not in MODES:
         raise ConfigError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
     if mode == "loopback":
         orch = run_loopback(config, timeout, out=None if out is None else Path(out))
         if out is not None:
-            from orchestrator.orchestrator import write_outputs
+            from moomdp.app.outputs import write_outputs
 
             write_outputs(Path(out), config, orch.rows, orch.summary())
         return sorted(orch.rows)

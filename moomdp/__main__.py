@@ -1,5 +1,5 @@
 import sys
 
-from moomdp.cli import main
+from moomdp.app.cli import main
 
 sys.exit(main())

@@ -18,7 +18,7 @@ s, drawing its base state and first episode from the generator the env server us
 and each ``reset()`` without a seed after it starts the trial's next episode, as the
 runtime does. Every agent receives the shared reward.
 
-Observations are ``MultiDiscrete`` arrays of object codes (:mod:`moomdp.codec`):
+Observations are ``MultiDiscrete`` arrays of object codes (:mod:`moomdp.core.codec`):
 ``observation="objects"`` (the default) gives every agent every object, class after
 class in the domain's order, which is what a state message carries;
 ``observation="kappa"`` gives each agent its κ(s, z), its own object first, then the
@@ -35,9 +35,9 @@ from typing import Any
 import numpy as np
 
 from moomdp import domains
-from moomdp.config import RunConfig
-from moomdp.formalism import abstract_state
-from moomdp.seeding import generator
+from moomdp.core.config import RunConfig
+from moomdp.core.formalism import abstract_state
+from moomdp.core.seeding import generator
 
 try:
     from gymnasium import spaces

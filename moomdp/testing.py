@@ -16,17 +16,17 @@ from typing import Any
 
 import numpy as np
 
-from moomdp.config import RUN_ID
-from moomdp.domain import DOES_NOT_ACT, Domain
-from moomdp.formalism import State
-from moomdp.protocol import RUNNING
+from moomdp.core.config import RUN_ID
+from moomdp.core.domain import DOES_NOT_ACT, Domain
+from moomdp.core.formalism import State
+from moomdp.core.protocol import RUNNING
 
 MAX_STEPS = 50
 """Steps of a random episode before the checker starts another."""
 
 
 class DomainCheckError(AssertionError):
-    """A domain breaks the contract of :mod:`moomdp.domain`; the message says where."""
+    """A domain breaks the contract of :mod:`moomdp.core.domain`; the message says where."""
 
 
 def check_domain(domain: Domain, transitions: int = 2000, seed: int = 0) -> int:

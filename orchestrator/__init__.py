@@ -1,1 +1,2 @@
-"""orchestrator process: see the package modules."""
+"""``python -m orchestrator`` is ``moomdp orchestrator``: the orchestrator, whose
+component is :mod:`moomdp.runtime.orchestrator`."""

@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from moomdp.launch import free_port
+from moomdp.app.launch import free_port
 
 SMALL = ["--trials", "2", "--episodes", "40", "--eval-every", "20", "--seed", "3"]
 
@@ -51,7 +51,7 @@ def endpoint():
 @pytest.fixture
 def router(endpoint):
     proc = spawn("router", "--listen", endpoint)
-    from moomdp.launch import wait_for_port
+    from moomdp.app.launch import wait_for_port
 
     wait_for_port(int(endpoint.rsplit(":", 1)[1]), 10, proc)
     yield endpoint

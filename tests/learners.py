@@ -4,9 +4,9 @@ import random
 
 import numpy as np
 
-from moomdp import mt19937
-from moomdp.agent import CODE, Entries
-from moomdp.qtable import EMPTY, UNSEEN
+from moomdp.learners import mt19937
+from moomdp.learners.agent import CODE, Entries
+from moomdp.learners.qtable import EMPTY, UNSEEN
 
 
 def rows(n_rows, n_actions):

@@ -10,15 +10,15 @@ import zenoh
 from learners import observe, rows, stream
 from test_loopback import RecordingBus
 
-from agent_node.node import AgentNode
-from env_server.server import EnvServer
-from moomdp import qlearning
-from moomdp.agent import LearningAgent
-from moomdp.component import serve
-from moomdp.config import RunConfig
+from moomdp.core.config import RunConfig
+from moomdp.core.protocol import ACTION_COLUMNS, RUNNING, STATE_COLUMNS, TERMINAL, columns, decode
 from moomdp.domains.goldmine.rules import EAST
-from moomdp.protocol import ACTION_COLUMNS, RUNNING, STATE_COLUMNS, TERMINAL, columns, decode
-from orchestrator.orchestrator import Orchestrator
+from moomdp.learners import qlearning
+from moomdp.learners.agent import LearningAgent
+from moomdp.runtime.agent_node import AgentNode
+from moomdp.runtime.component import serve
+from moomdp.runtime.env_server import EnvServer
+from moomdp.runtime.orchestrator import Orchestrator
 
 
 def test_q_learning_hand_computed_sequence():

@@ -4,7 +4,7 @@ import os
 
 from conftest import moomdp, one_line_error, spawn
 
-from moomdp.launch import free_port
+from moomdp.app.launch import free_port
 
 
 def test_unknown_domain_or_domain_parameter_value():
@@ -219,7 +219,7 @@ def test_a_garbled_zenoh_runtime_variable_prints_one_line_not_a_rust_panic():
 
 
 def test_domain_parameters_from_a_file_that_flags_override(tmp_path):
-    from moomdp.cli import config_from_args, parser
+    from moomdp.app.cli import config_from_args, parser
 
     given = tmp_path / "pursuit.json"
     given.write_text('{"grid": 6, "preys": 2}')

@@ -1,4 +1,4 @@
-"""The agent's kernels compiled ahead of time (``moomdp._kernels``, built by
+"""The agent's kernels compiled ahead of time (``moomdp.learners._kernels``, built by
 ``pip install -e .``): agent processes run them without loading LLVM, and they give
 the numbers the just-in-time kernels give."""
 
@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 from conftest import SMALL, loopback_results
 
-from moomdp import compiled
-from moomdp.cli import config_from_args, parser
-from moomdp.launch import run_processes
+from moomdp.app.cli import config_from_args, parser
+from moomdp.app.launch import run_processes
+from moomdp.core import compiled
+from moomdp.learners.agent import Entries
 
 
 def compiler_found() -> bool:
@@ -86,7 +87,8 @@ def test_agent_processes_load_no_llvm_and_match_loopback(tmp_path, tmp_path_fact
 
 def test_a_kernel_with_arguments_of_other_types_is_refused_not_run():
     kernels = built_kernels()
-    find = compiled._checked(kernels.qtable_find, "qtable.find")
+    name = "learners.qtable.find"
+    find = compiled._checked(kernels.learners_qtable_find, name, compiled.EXPORTS[name])
     index, keys, owner = np.full(8, -1, np.int32), np.zeros((4, 2), np.int16), np.full(4, -1, np.int32)
     assert find(index, keys, owner, 0, np.array([3, 4], np.int32)) == -1
     with pytest.raises(TypeError, match="argument 4 is not a C-contiguous 1-D int32 array"):
@@ -101,6 +103,22 @@ def test_a_kernel_with_arguments_of_other_types_is_refused_not_run():
         find(index, keys, owner, 0)
 
 
+def test_a_tuple_argument_is_checked_field_by_field():
+    kernels = built_kernels()
+    name = "learners.agent.check_entries"
+    check = compiled._checked(kernels.learners_agent_check_entries, name, compiled.EXPORTS[name])
+    column = np.zeros(1, np.uint32)
+    flags, reward = np.zeros(1, np.uint8), np.zeros(1)
+    entries = Entries(column, column, column, flags, reward, flags, np.zeros((1, 2), np.uint16))
+    track, limits = np.full((1, 5), -1, np.int64), np.full(2, 9, np.int64)
+    args = (np.arange(1), 0, 1, np.zeros(1, np.bool_), track, limits)
+    assert check(entries, *args) == 0
+    with pytest.raises(TypeError, match="argument 0 is not a tuple of 7"):
+        check(entries[:6], *args)
+    with pytest.raises(TypeError, match="argument 0: argument 6 is not a C-contiguous 2-D uint16 array"):
+        check(entries._replace(objects=np.zeros((1, 2), np.uint8)), *args)
+
+
 def run_python(code: str) -> str:
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
@@ -111,20 +129,21 @@ def test_a_build_older_than_the_sources_is_not_loaded():
     built_kernels()
     assert (
         run_python(
-            "from moomdp import compiled; print(repr(compiled.load_ahead_of_time()))"
-            "; import moomdp.agent, sys; print('numba' in sys.modules)"
+            "from moomdp.core import compiled; print(repr(compiled.load_ahead_of_time()))"
+            "; import moomdp.learners.agent, sys; print('numba' in sys.modules)"
         )
         == "''\nFalse"
     )
     stale = run_python(
-        "from moomdp import compiled; compiled.source_digest = lambda: 0"
-        "; print(compiled.load_ahead_of_time()); import moomdp.agent, sys; print('numba' in sys.modules)"
+        "from moomdp.core import compiled; compiled.source_digest = lambda: 0"
+        "; print(compiled.load_ahead_of_time()); import moomdp.learners.agent, sys"
+        "; print('numba' in sys.modules)"
     )
     assert stale == f"{compiled.AOT_MODULE} is older than the sources (pip install again to rebuild it)\nTrue"
 
 
 def test_asking_for_them_after_the_kernels_are_compiled_is_an_error():
-    import moomdp.agent  # noqa: F401  (its kernels are decorated: just in time, for this process)
+    import moomdp.learners.agent  # noqa: F401  (its kernels are decorated: just in time, for this process)
 
     with pytest.raises(RuntimeError, match="before the kernels' modules are imported"):
         compiled.load_ahead_of_time()

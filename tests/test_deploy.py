@@ -6,7 +6,7 @@ from pathlib import Path
 
 import yaml
 
-from moomdp.cli import config_from_args, parser
+from moomdp.app.cli import config_from_args, parser
 
 ROOT = Path(__file__).resolve().parents[1]
 

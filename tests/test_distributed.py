@@ -13,10 +13,10 @@ import msgpack
 import pytest
 from conftest import SMALL, loopback_results, moomdp, one_line_error, spawn
 
-from moomdp.cli import config_from_args, parser
-from moomdp.launch import free_port, run_processes, wait_for_port
-from moomdp.protocol import MAX_PAYLOAD, Keys, encode
-from moomdp.zenoh_bus import ZenohBus, zenoh_config
+from moomdp.app.cli import config_from_args, parser
+from moomdp.app.launch import free_port, run_processes, wait_for_port
+from moomdp.core.protocol import MAX_PAYLOAD, Keys, encode
+from moomdp.runtime.zenoh_bus import ZenohBus, zenoh_config
 
 
 @pytest.fixture(scope="module")

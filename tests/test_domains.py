@@ -13,11 +13,11 @@ import pytest
 from conftest import loopback_results, moomdp, one_line_error, spawn
 
 from moomdp import domains
-from moomdp.config import ConfigError, RunConfig
+from moomdp.app.launch import run_loopback
+from moomdp.core.config import ConfigError, RunConfig
 from moomdp.domains.climbing import ClimbingGame
 from moomdp.domains.goldmine import GoldmineDomain
 from moomdp.domains.pursuit import CAUGHT, Pursuit, PursuitParams
-from moomdp.launch import run_loopback
 from moomdp.testing import DomainCheckError, check_domain
 
 
@@ -199,8 +199,8 @@ PLUGIN = '''
     import random
     from dataclasses import dataclass
 
-    from moomdp.domain import Agent, Domain
-    from moomdp.formalism import Attribute, ObjectClass
+    from moomdp.core.domain import Agent, Domain
+    from moomdp.core.formalism import Attribute, ObjectClass
 
 
     @dataclass(frozen=True)

@@ -5,10 +5,10 @@ import random
 import pytest
 from learners import observe, rows, stream
 
-from moomdp import dooq
-from moomdp.agent import LearningAgent
-from moomdp.config import RunConfig
-from moomdp.protocol import RUNNING, TERMINAL, TRUNCATED
+from moomdp.core.config import RunConfig
+from moomdp.core.protocol import RUNNING, TERMINAL, TRUNCATED
+from moomdp.learners import dooq
+from moomdp.learners.agent import LearningAgent
 
 S1, S2, S3 = 0, 1, 2
 GAMMA = 0.9

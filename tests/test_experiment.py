@@ -6,9 +6,8 @@ from pathlib import Path
 
 from conftest import moomdp
 
-from moomdp.cli import _spin_flags
-from moomdp.config import RunConfig
-from moomdp.experiment import (
+from moomdp.app.cli import _spin_flags
+from moomdp.app.experiment import (
     PAIRED,
     chunk_sizes,
     chunks,
@@ -17,8 +16,9 @@ from moomdp.experiment import (
     run_groups,
     startable,
 )
-from moomdp.launch import run_loopback
-from moomdp.results import read_results
+from moomdp.app.launch import run_loopback
+from moomdp.core.config import RunConfig
+from moomdp.core.results import read_results
 
 ARGS = [
     "--algorithms",

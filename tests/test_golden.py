@@ -9,9 +9,9 @@ import hashlib
 
 import pytest
 
-from moomdp.config import RunConfig
-from moomdp.launch import run_loopback
-from moomdp.results import write_results
+from moomdp.app.launch import run_loopback
+from moomdp.core.config import RunConfig
+from moomdp.core.results import write_results
 
 PINNED = {
     "dooq": ("99b57988e744554b", "dooq,0,20,170,532.7629936490926,78.2543154895523,3308.6666666666665"),

@@ -7,12 +7,12 @@ import random
 import numpy as np
 import pytest
 
-from moomdp.codec import StateCodec
-from moomdp.domain import DOES_NOT_ACT
+from moomdp.core.codec import StateCodec
+from moomdp.core.domain import DOES_NOT_ACT
+from moomdp.core.protocol import RUNNING
+from moomdp.core.seeding import generator
 from moomdp.domains.goldmine.coded import CodedGoldmine
 from moomdp.domains.goldmine.rules import EAST, GET_GOLD, NOOP, NORTH, SOUTH, WEST, Goldmine, GoldmineSpec
-from moomdp.protocol import RUNNING
-from moomdp.seeding import generator
 
 G = 0.9
 

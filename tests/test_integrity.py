@@ -9,9 +9,9 @@ import pytest
 from conftest import loopback_results, spawn
 from test_distributed import wait_until_joined
 
-from moomdp.protocol import Keys, encode
-from moomdp.watch import _result_row
-from moomdp.zenoh_bus import ZenohBus, zenoh_config
+from moomdp.app.watch import _result_row
+from moomdp.core.protocol import Keys, encode
+from moomdp.runtime.zenoh_bus import ZenohBus, zenoh_config
 
 RUN = ["--trials", "2", "--episodes", "120", "--eval-every", "40", "--seed", "5", "--checkpoint-every", "20"]
 

@@ -4,10 +4,10 @@ import random
 
 import pytest
 
-from moomdp.agent import LearningAgent
-from moomdp.config import RunConfig
-from moomdp.formalism import abstract_state
-from moomdp.protocol import ProtocolError
+from moomdp.core.config import RunConfig
+from moomdp.core.formalism import abstract_state
+from moomdp.core.protocol import ProtocolError
+from moomdp.learners.agent import LearningAgent
 
 
 def key(algorithm, miner, s):

@@ -1,26 +1,28 @@
-"""A learner of one's own (moomdp.learner) as agent nodes: what it is given, what the
+"""A learner of one's own (moomdp.learners.learner) as agent nodes: what it is given, what the
 runtime holds it to, and the example learner run distributed, through a killed and
 resumed agent, with the results of loopback."""
 
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import loopback_results, moomdp, one_line_error
+from conftest import moomdp, one_line_error
 
-from agent_node.node import AgentNode
-from env_server.server import EnvServer
+from examples import hysteretic
 from examples.hysteretic import ALPHA, BETA, HystereticQ
 from moomdp import run
-from moomdp.agent import TrialAgent
-from moomdp.bus import LoopbackBus
-from moomdp.component import RunError, serve
-from moomdp.config import ConfigError, RunConfig
-from moomdp.learner import RUNNING, TERMINAL, Learner, LearnerError, Observation, Setting, load
-from moomdp.seeding import numpy_generator
-from orchestrator.orchestrator import Orchestrator
+from moomdp.core.config import ConfigError, RunConfig
+from moomdp.core.seeding import numpy_generator
+from moomdp.learners.agent import TrialAgent
+from moomdp.learners.learner import RUNNING, TERMINAL, Learner, LearnerError, Observation, Setting, load
+from moomdp.runtime.agent_node import AgentNode
+from moomdp.runtime.bus import LoopbackBus
+from moomdp.runtime.component import RunError, serve
+from moomdp.runtime.env_server import EnvServer
+from moomdp.runtime.orchestrator import Orchestrator
 
 HYSTERETIC = "examples.hysteretic:HystereticQ"
 
@@ -174,8 +176,9 @@ def test_a_node_runs_only_the_learners_it_was_started_with():
         serve(bus, components)
 
 
-RUN = ["--algorithm", "dooq", "--learner", HYSTERETIC, "--trials", "2", "--episodes", "40",
-       "--eval-every", "20", "--learn-cap", "300", "--seed", "4", "--checkpoint-every", "5"]  # fmt: skip
+RUN = ["--algorithm", "dooq", "--learner", "mylearners.hysteretic:HystereticQ", "--trials", "2",
+       "--episodes", "40", "--eval-every", "20", "--learn-cap", "300", "--seed", "4",
+       "--checkpoint-every", "5"]  # fmt: skip
 
 
 def test_it_shares_a_run_with_a_built_in_learner_without_changing_its_results():
@@ -184,11 +187,23 @@ def test_it_shares_a_run_with_a_built_in_learner_without_changing_its_results():
     assert [r for r in mixed if r.algorithm == "dooq"] == run(config("dooq"))
 
 
-def test_distributed_through_a_killed_agent_as_in_loopback(tmp_path, tmp_path_factory):
-    clean = loopback_results(tmp_path_factory, RUN)
-    assert {line.split(",")[0] for line in clean.splitlines()[1:]} == {"dooq", HYSTERETIC}
+def test_a_package_of_ones_own_runs_distributed_through_a_killed_agent_as_in_loopback(tmp_path):
+    """The example learner, copied into a package of the test's own, found from the
+    working directory by the agent processes that ``moomdp run`` starts."""
+    package = tmp_path / "mylearners"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "hysteretic.py").write_text(Path(hysteretic.__file__).read_text())
+    done = moomdp("run", "--loopback", *RUN, "--out", "clean", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    clean = (tmp_path / "clean" / "results.csv").read_text()
+    assert {line.split(",")[0] for line in clean.splitlines()[1:]} == {
+        "dooq",
+        "mylearners.hysteretic:HystereticQ",
+    }
     proc = subprocess.Popen(
-        [sys.executable, "-m", "moomdp", "run", *RUN, "--run-id", "own-killed", "--out", str(tmp_path)],
+        [sys.executable, "-m", "moomdp", "run", *RUN, "--run-id", "own-killed", "--out", "killed"],
+        cwd=tmp_path,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -198,4 +213,4 @@ def test_distributed_through_a_killed_agent_as_in_loopback(tmp_path, tmp_path_fa
     _, err = proc.communicate(timeout=240)
     assert proc.returncode == 0, err
     assert "miner-1 exited with code -9; restarting it" in err
-    assert (tmp_path / "results.csv").read_text() == clean
+    assert (tmp_path / "killed" / "results.csv").read_text() == clean

@@ -9,14 +9,14 @@ import msgpack
 import pytest
 import zenoh
 
-from agent_node.node import AgentNode
-from env_server.server import HEARTBEAT, EnvServer
-from moomdp.bus import LoopbackBus
-from moomdp.component import Component, RunError, serve
-from moomdp.config import RunConfig
-from moomdp.launch import run_loopback
-from moomdp.protocol import STATE_COLUMNS, Keys, ProtocolError, column_bytes, columns, decode, encode
-from orchestrator.orchestrator import Orchestrator
+from moomdp.app.launch import run_loopback
+from moomdp.core.config import RunConfig
+from moomdp.core.protocol import STATE_COLUMNS, Keys, ProtocolError, column_bytes, columns, decode, encode
+from moomdp.runtime.agent_node import AgentNode
+from moomdp.runtime.bus import LoopbackBus
+from moomdp.runtime.component import Component, RunError, serve
+from moomdp.runtime.env_server import HEARTBEAT, EnvServer
+from moomdp.runtime.orchestrator import Orchestrator
 
 CONFIG = RunConfig(run_id="t", trials=3, episodes=60, eval_every=20, seed=5)
 

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 
-from moomdp.agent import LearningAgent
-from moomdp.config import RunConfig
-from moomdp.domain import DOES_NOT_ACT
-from moomdp.episode import Environments
+from moomdp.core.config import RunConfig
+from moomdp.core.domain import DOES_NOT_ACT
+from moomdp.core.protocol import RUNNING, TERMINAL
+from moomdp.learners.agent import LearningAgent
 from moomdp.pettingzoo import env, parallel_env
-from moomdp.protocol import RUNNING, TERMINAL
+from moomdp.runtime.episode import Environments
 
 CASES = [
     ("goldmine", {}),

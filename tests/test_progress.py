@@ -5,7 +5,7 @@ import re
 
 from conftest import moomdp
 
-from moomdp.progress import LineProgress
+from moomdp.app.progress import LineProgress
 
 
 def test_a_line_every_interval_and_one_at_the_end():

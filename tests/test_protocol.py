@@ -4,9 +4,9 @@ import msgpack
 import pytest
 import zenoh
 
-from moomdp.bus import key_matches
-from moomdp.config import ConfigError, RunConfig
-from moomdp.protocol import SCHEMA_VERSION, Keys, ProtocolError, decode, encode
+from moomdp.core.config import ConfigError, RunConfig
+from moomdp.core.protocol import SCHEMA_VERSION, Keys, ProtocolError, decode, encode
+from moomdp.runtime.bus import key_matches
 
 
 @pytest.mark.parametrize(
@@ -72,7 +72,7 @@ def test_config_round_trip_is_strict():
 def test_rejection_counts_stay_bounded_under_made_up_keys():
     import logging
 
-    from moomdp.protocol import Rejections
+    from moomdp.core.protocol import Rejections
 
     r = Rejections(logging.getLogger("test"))
     for i in range(10_000):

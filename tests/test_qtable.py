@@ -4,8 +4,8 @@ import random
 
 import numpy as np
 
-from moomdp import mt19937, qlearning
-from moomdp.qtable import EMPTY, ENTRIES, FREE_ENTRIES, QTable, add
+from moomdp.learners import mt19937, qlearning
+from moomdp.learners.qtable import EMPTY, ENTRIES, FREE_ENTRIES, QTable, add
 
 
 def test_rows_are_found_again_after_growing_far_past_the_capacity():

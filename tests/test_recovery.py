@@ -10,7 +10,7 @@ import time
 import pytest
 from conftest import loopback_results, spawn
 
-from moomdp.checkpoint import CheckpointError, read_manifests, read_part, write_manifest, write_part
+from moomdp.runtime.checkpoint import CheckpointError, read_manifests, read_part, write_manifest, write_part
 
 RUN = ["--trials", "2", "--episodes", "150", "--eval-every", "50", "--seed", "4", "--checkpoint-every", "10"]
 

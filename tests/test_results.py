@@ -2,8 +2,8 @@
 
 import pytest
 
-from moomdp.plotting import plot_curves, reference_curves
-from moomdp.results import Row, mean_ci, read_results, t_quantile, write_results
+from moomdp.app.plotting import plot_curves, reference_curves
+from moomdp.core.results import Row, mean_ci, read_results, t_quantile, write_results
 
 
 def test_confidence_interval_uses_students_t():

@@ -1,7 +1,7 @@
 """The episode schedule: learning episodes, a greedy evaluation after every eval_every."""
 
-from moomdp.config import RunConfig
-from moomdp.schedule import Episode, trial_schedule
+from moomdp.core.config import RunConfig
+from moomdp.core.schedule import Episode, trial_schedule
 
 
 def test_schedule_interleaves_evaluations_and_caps():

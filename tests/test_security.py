@@ -13,9 +13,9 @@ import pytest
 from conftest import SMALL, loopback_results, moomdp, one_line_error, spawn
 from test_recovery import RUN as CHECKPOINTED  # a run with checkpoints, long enough to kill an agent in
 
-from moomdp.launch import free_port, wait_for_port
-from moomdp.protocol import Keys, encode
-from moomdp.zenoh_bus import BusError, ZenohBus, zenoh_config
+from moomdp.app.launch import free_port, wait_for_port
+from moomdp.core.protocol import Keys, encode
+from moomdp.runtime.zenoh_bus import BusError, ZenohBus, zenoh_config
 
 DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
 AGENTS = ["miner-0", "miner-1", "miner-2"]

@@ -2,9 +2,9 @@
 
 import pytest
 
-from moomdp.config import RunConfig
-from moomdp.launch import run_loopback
-from moomdp.results import curves
+from moomdp.app.launch import run_loopback
+from moomdp.core.config import RunConfig
+from moomdp.core.results import curves
 
 
 @pytest.mark.slow

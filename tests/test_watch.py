@@ -1,7 +1,7 @@
 """The live view: what one frame shows of a state message."""
 
-from moomdp.config import RunConfig
-from moomdp.watch import frame
+from moomdp.app.watch import frame
+from moomdp.core.config import RunConfig
 
 
 def test_frame_shows_the_grid_step_episode_and_rewards():

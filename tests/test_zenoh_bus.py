@@ -5,8 +5,8 @@ import time
 
 import pytest
 
-from moomdp.launch import free_port
-from moomdp.zenoh_bus import Inbox, ZenohBus, zenoh_config
+from moomdp.app.launch import free_port
+from moomdp.runtime.zenoh_bus import Inbox, ZenohBus, zenoh_config
 
 
 def test_a_wait_with_a_timeout_returns_without_a_delivery():

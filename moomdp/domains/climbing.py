@@ -24,8 +24,8 @@ import random
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from moomdp.domain import Agent, Domain
-from moomdp.formalism import Attribute, ObjectClass, State
+from moomdp.core.domain import Agent, Domain
+from moomdp.core.formalism import Attribute, ObjectClass, State
 
 PAYOFF = ((11, None, 0), (None, 7, 6), (0, 0, 5))
 """Rows: player 0's action, columns: player 1's; None is the penalty -k."""

@@ -32,8 +32,8 @@ import random
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from moomdp.domain import Agent, Domain
-from moomdp.formalism import Attribute, ObjectClass, State
+from moomdp.core.domain import Agent, Domain
+from moomdp.core.formalism import Attribute, ObjectClass, State
 
 MOVES = {"north": (0, 1), "south": (0, -1), "east": (1, 0), "west": (-1, 0), "stay": (0, 0)}
 LEAPS = {f"leap_{d}": (2 * dx, 2 * dy) for d, (dx, dy) in MOVES.items() if d != "stay"}

@@ -12,10 +12,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from moomdp.codec import StateCodec
-from moomdp.domain import Agent, Domain
+from moomdp.core.codec import StateCodec
+from moomdp.core.domain import Agent, Domain
+from moomdp.core.formalism import State
 from moomdp.domains.goldmine.rules import PRESETS, Goldmine, GoldmineSpec
-from moomdp.formalism import State
 
 if TYPE_CHECKING:
     from moomdp.domains.goldmine.coded import CodedGoldmine

@@ -1,7 +1,7 @@
 """The Goldmine transition on coded states, compiled from the domain's rules.
 
 The env server keeps every trial's state as the object codes it sends
-(:mod:`moomdp.codec`) and steps all the trials of a tick in one compiled call of
+(:mod:`moomdp.core.codec`) and steps all the trials of a tick in one compiled call of
 table lookups instead of running the rule engine over attribute lists. Moves and
 wall hits are not restated: they come from running the domain's own rules once per
 (cell, action) at construction, and the rewards from ``Goldmine.reward_value``
@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from moomdp.codec import StateCodec
-from moomdp.compiled import kernel
-from moomdp.domain import DOES_NOT_ACT
+from moomdp.core.codec import StateCodec
+from moomdp.core.compiled import kernel
+from moomdp.core.domain import DOES_NOT_ACT
+from moomdp.core.protocol import RUNNING
 from moomdp.domains.goldmine.rules import GET_GOLD, Goldmine
-from moomdp.protocol import RUNNING
 
 
 class CodedGoldmine:
@@ -58,7 +58,7 @@ class CodedGoldmine:
         rewards: np.ndarray,
         terminal: np.ndarray,
     ) -> None:
-        """See :class:`moomdp.domain.CodedDynamics`."""
+        """See :class:`moomdp.core.domain.CodedDynamics`."""
         step_all(
             slots, joint, done, objects["miner"], objects["gold"], self.next_cell, self.hits, self.gold_here,
             self.collected, self.rewards, rewards, terminal,

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 from itertools import combinations
 from typing import TypeVar
 
-from moomdp.formalism import MOOMDP, Attribute, ObjectClass, Rule, State
+from moomdp.core.formalism import MOOMDP, Attribute, ObjectClass, Rule, State
 
 T = TypeVar("T")
 

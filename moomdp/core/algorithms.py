@@ -1,0 +1,122 @@
+"""What each learner is, in one place: its agent nodes, what each one moves, sees
+and learns with. Everything else in the runtime is the same for all of them.
+
+    dooq   one node per agent; κ with the domain's abstraction set z; DOO-Q
+    dql    one node per agent; the full concrete state; DOO-Q's update and policy
+    iql    one node per agent; DOO-Q's κ; independent Q-learning (alpha 0.2) over its
+           own actions
+    maql   one node per agent; DOO-Q's κ; Q over joint actions (alpha 0.2), so the
+           node also receives the joint action on ``joint``
+    saql   one node moving every agent, one agent per step; agents with identities,
+           the other classes of z as multisets; Q over (agent, action) pairs (alpha 0.2)
+    MODULE:CLASS
+           one node per agent; your own :class:`~moomdp.learners.learner.Learner`, given DOO-Q's
+           κ and the concrete state
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+from moomdp.core.domain import Domain
+
+ALGORITHMS = ("dooq", "dql", "iql", "maql", "saql")
+SHARE_NODES = ("dooq", "dql", "iql", "maql")
+"""Learners with the same nodes (one per agent, each sending its own agent's action),
+so one run can hold trials of each: its ticks, the fixed cost of a distributed run,
+then serve them all. Each node holds one :class:`~moomdp.learners.agent.LearningAgent` per
+learner; with MAQL among them, the nodes also receive the joint actions of MAQL's
+trials, and only of those."""
+LEARNER = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*$")
+"""A learner of your own, named ``MODULE:CLASS`` (:mod:`moomdp.learners.learner`); its nodes
+are like independent Q-learning's, so it shares a run with those of SHARE_NODES."""
+DOOQ_RULE = ("dooq", "dql")
+"""The learners that use DOO-Q's optimistic update and policy cache; the others
+Q-learning's update with :data:`ALPHA`."""
+ALPHA = 0.2
+MAX_JOINT_ACTIONS = 3125
+"""MAQL's row holds a value per joint action (q ** agents): 5 actions, up to 5 agents."""
+
+
+@dataclass(frozen=True)
+class Role:
+    """One agent node of a run."""
+
+    id: str
+    agents: tuple[int, ...]
+    """The agents it moves (their indices in agent order); with several, one per step."""
+    actions: tuple[int, ...]
+    """How many actions each of those agents has."""
+    view: int
+    """The column (object position, class after class) whose viewpoint κ takes: its
+    agent's object (SAQL: the first agent's, with every agent kept)."""
+    abstracted: frozenset[str]
+    """Classes whose objects lose their ids in its key."""
+    observes_joint: bool
+    """Whether it receives the joint action (MAQL only)."""
+
+    @property
+    def n_actions(self) -> int:
+        """The range of the action it sends: its agents' actions one after another."""
+        return sum(self.actions)
+
+    def moves(self, action: int) -> tuple[int, int]:
+        """(agent, individual action) that ``action`` stands for."""
+        for agent, count in zip(self.agents, self.actions):
+            if action < count:
+                return agent, action
+            action -= count
+        raise ValueError("action out of range")
+
+
+def hosted(algorithm: str) -> bool:
+    """Whether ``algorithm`` names a learner of your own rather than a built-in one."""
+    return LEARNER.match(algorithm) is not None
+
+
+def known(algorithm: str) -> bool:
+    """Whether ``algorithm`` is a built-in learner or names one of your own."""
+    return algorithm in ALGORITHMS or hosted(algorithm)
+
+
+def shares_nodes(algorithm: str) -> bool:
+    """Whether ``algorithm`` can share a run with others (see :data:`SHARE_NODES`)."""
+    return algorithm in SHARE_NODES or hosted(algorithm)
+
+
+def unsupported(algorithm: str, domain: Domain) -> str:
+    """Why ``domain`` cannot host ``algorithm`` ("" if it can)."""
+    if hosted(algorithm):
+        return ""
+    if domain.algorithms is not None and algorithm not in domain.algorithms:
+        supported = ", ".join(domain.algorithms)
+        return f"domain {domain.name} does not support {algorithm} (it supports {supported})"
+    counts = [len(a.actions) for a in domain.agents]
+    if algorithm == "maql":
+        if len(set(counts)) > 1:
+            return "maql needs every agent to have the same number of actions"
+        if math.prod(counts) > MAX_JOINT_ACTIONS:
+            return (
+                f"maql on {len(counts)} agents has {math.prod(counts):,} joint actions per state; "
+                f"at most {MAX_JOINT_ACTIONS:,}"
+            )
+    return ""
+
+
+def roles(algorithm: str, domain: Domain) -> tuple[Role, ...]:
+    """The agent nodes of ``algorithm`` on ``domain``, in agent order."""
+    agents = domain.agents
+    counts = tuple(len(a.actions) for a in agents)
+    if algorithm == "saql":
+        kept = {a.cls for a in agents}
+        return (
+            Role("saql", tuple(range(len(agents))), counts, domain.column(agents[0]),
+                 domain.abstracted - kept, False),
+        )  # fmt: skip
+    abstracted = frozenset() if algorithm == "dql" else domain.abstracted
+    return tuple(
+        Role(a.id, (i,), (counts[i],), domain.column(a), abstracted, algorithm == "maql")
+        for i, a in enumerate(agents)
+    )

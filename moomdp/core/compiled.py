@@ -1,0 +1,209 @@
+"""How the kernels, the core's ``@kernel`` functions, are compiled.
+
+By default numba compiles each one just in time, and caches the machine code on disk.
+
+An agent node asks for the ahead-of-time build instead, with :func:`load_ahead_of_time`.
+That build is the extension module ``moomdp.learners._kernels``. ``pip install`` compiles it
+with ``numba.pycc`` when the machine has a C compiler (see :mod:`moomdp.learners.aot`). Loading
+it needs neither numba nor LLVM, whose modules and pages more than double an agent's
+peak memory (docs/performance.md has the figures).
+
+In that mode:
+- each kernel declared with ``export`` (:data:`EXPORTS`) is the compiled module's
+  function, behind a check of its arguments' types, since the compiled code trusts them;
+- the other kernels stay plain Python. Only compiled code calls them on the hot path.
+
+The build records a digest of the package's sources. A build older than the sources (an
+editable install edited since) is not loaded, so both modes always run the same code.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+from collections.abc import Callable
+from operator import attrgetter, itemgetter
+from pathlib import Path
+from types import ModuleType
+from typing import Any, NamedTuple
+
+import numpy as np
+
+
+class Arg(NamedTuple):
+    """One argument of an exported kernel: a scalar (``ndim`` 0) or a C-contiguous
+    array of ``dtype``; ``readonly`` arrays may come straight from a message buffer."""
+
+    dtype: str
+    ndim: int = 0
+    readonly: bool = False
+
+
+class Group(NamedTuple):
+    """An argument that is a tuple (a NamedTuple, on the Python side) of ``fields``."""
+
+    fields: tuple[Arg, ...]
+
+
+def array(dtype: str, ndim: int = 1, readonly: bool = False) -> Arg:
+    return Arg(dtype, ndim, readonly)
+
+
+def group(names: type[tuple], **fields: Arg) -> Group:
+    """The :class:`Group` of NamedTuple class ``names``, a field's Arg given by its name."""
+    if tuple(fields) != names._fields:  # type: ignore[attr-defined]
+        raise TypeError(f"{names.__name__}: give the fields {names._fields}")  # type: ignore[attr-defined]
+    return Group(tuple(fields.values()))
+
+
+INT, FLOAT, VOID = Arg("i8"), Arg("f8"), None
+_SCALAR = {"i": int | np.integer, "f": float | int | np.floating}  # by dtype kind: what a scalar may be
+Signature = tuple[Arg | None, tuple[Arg | Group, ...]]
+
+EXPORTS: dict[str, Signature] = {}
+"""Per exported kernel ("package.module.function" within moomdp), its result and
+arguments, as its ``@kernel(export=...)`` declares them: the agent's entry points."""
+
+AOT_MODULE = "moomdp.learners._kernels"
+STALE = "older than the sources"
+_aot: ModuleType | None = None
+_decorated = False
+
+
+def source_digest() -> int:
+    """A 63-bit digest of the package's sources, which the kernels are compiled from."""
+    digest = hashlib.sha256()
+    package = Path(__file__).parents[1]
+    for path in sorted(package.rglob("*.py")):
+        digest.update(str(path.relative_to(package)).encode() + b"\0" + path.read_bytes())
+    return int.from_bytes(digest.digest()[:8], "little") >> 1
+
+
+def built() -> tuple[ModuleType | None, str]:
+    """The ahead-of-time module if it is built and up to date, else None and why not."""
+    try:
+        module = importlib.import_module(AOT_MODULE)
+    except ImportError:
+        return None, f"{AOT_MODULE} is not built (pip install compiles it where a C compiler is found)"
+    if module.source_digest() != source_digest():
+        return None, f"{AOT_MODULE} is {STALE} (pip install again to rebuild it)"
+    return module, ""
+
+
+def load_ahead_of_time() -> str:
+    """Use the ahead-of-time kernels from now on, if they are built and up to date.
+
+    Must run before any module with kernels is imported.
+
+    Returns:
+        "" when they are loaded, else why not (the kernels then compile just in time).
+    """
+    global _aot
+    if _decorated:
+        raise RuntimeError("load_ahead_of_time() must run before the kernels' modules are imported")
+    _aot, why_not = built()
+    return why_not
+
+
+def ahead_of_time() -> bool:
+    """Whether the kernels are the ahead-of-time ones."""
+    return _aot is not None
+
+
+def kernel(fn: Callable | None = None, *, inline: bool = False, export: Signature | None = None) -> Any:
+    """Decorator: compile ``fn`` (``inline``: into its callers only) just in time,
+    or take its ahead-of-time build; see the module docstring. ``export``, its result
+    and arguments, makes it one of the agent's entry points (:data:`EXPORTS`)."""
+    if fn is None:
+        return lambda f: kernel(f, inline=inline, export=export)
+    global _decorated
+    _decorated = True
+    name = f"{fn.__module__.removeprefix('moomdp.')}.{fn.__name__}"
+    if export is not None:
+        EXPORTS[name] = export
+    if _aot is not None:
+        return _checked(getattr(_aot, name.replace(".", "_")), name, export) if export else fn
+    from numba import njit
+
+    return njit(cache=True, inline="always" if inline else "never")(fn)
+
+
+def _checked(compiled: Callable, name: str, signature: Signature) -> Callable:
+    """``compiled`` behind a check of its arguments against ``signature``: an
+    ahead-of-time kernel reads whatever memory it is given as the types it expects."""
+    args = signature[1]
+    grouped = tuple(isinstance(a, Group) for a in args)
+    flat = [f for a in args for f in (a.fields if isinstance(a, Group) else (a,))]
+    widths = [len(a.fields) if isinstance(a, Group) else 1 for a in args]
+    scalars = [(i, _SCALAR[np.dtype(a.dtype).kind]) for i, a in enumerate(flat) if not a.ndim]
+    arrays = [i for i, a in enumerate(flat) if a.ndim]
+    # compared in one C-level pass per call: a Python loop over 30-odd arguments cost
+    # more than the call of a kernel with no entries to work on
+    layout = attrgetter("dtype", "ndim", "flags.c_contiguous")
+    expected = [(np.dtype(flat[i].dtype), flat[i].ndim, True) for i in arrays]
+    pick = itemgetter(*arrays) if len(arrays) > 1 else lambda values: (values[arrays[0]],)
+
+    def call(*values: Any) -> Any:
+        try:
+            given = _flatten(values, grouped, widths)
+            ok = len(given) == len(flat) and list(map(layout, pick(given))) == expected
+        except (AttributeError, TypeError):  # not an array, or not a tuple, where one is expected
+            ok, given = False, values
+        if not ok or not all(isinstance(given[i], kind) for i, kind in scalars):
+            raise TypeError(f"{name}: {_mismatch(values, args) or 'bad arguments'}")
+        return compiled(*values)
+
+    call.__name__ = call.__qualname__ = name
+    return call
+
+
+def _flatten(values: tuple, grouped: tuple[bool, ...], widths: list[int]) -> list:
+    """The arguments with each tuple argument's fields in its place.
+
+    Raises:
+        TypeError: the wrong number of arguments, or a tuple argument of the wrong size.
+    """
+    if len(values) != len(grouped):
+        raise TypeError
+    flat: list = []
+    for value, is_group, width in zip(values, grouped, widths):
+        if is_group:
+            if not isinstance(value, tuple) or len(value) != width:
+                raise TypeError
+            flat.extend(value)
+        else:
+            flat.append(value)
+    return flat
+
+
+def _mismatch(values: tuple, args: tuple[Arg | Group, ...]) -> str:
+    """What is wrong with ``values`` as the arguments ``args``."""
+    if len(values) != len(args):
+        return f"takes {len(args)} arguments, not {len(values)}"
+    for i, (value, arg) in enumerate(zip(values, args)):
+        if isinstance(arg, Group):
+            if not isinstance(value, tuple) or len(value) != len(arg.fields):
+                return f"argument {i} is not a tuple of {len(arg.fields)}"
+            why = _mismatch(value, arg.fields)
+            if why:
+                return f"argument {i}: {why}"
+        elif not _fits(value, arg):
+            return f"argument {i} is not {_describe(arg)}"
+    return ""
+
+
+def _fits(value: Any, arg: Arg) -> bool:
+    if not arg.ndim:
+        return isinstance(value, _SCALAR[np.dtype(arg.dtype).kind])
+    return (
+        isinstance(value, np.ndarray)
+        and value.dtype == arg.dtype
+        and value.ndim == arg.ndim
+        and value.flags.c_contiguous
+    )
+
+
+def _describe(arg: Arg) -> str:
+    if not arg.ndim:
+        return "an integer" if np.dtype(arg.dtype).kind == "i" else "a number"
+    return f"a C-contiguous {arg.ndim}-D {np.dtype(arg.dtype)} array"

@@ -1,0 +1,152 @@
+"""The domain interface: what a cooperative task must say for the runtime to run it.
+
+A domain is a MOO-MDP. The runtime never looks inside it beyond this contract, so
+every domain runs on the same env server, agent nodes, orchestrator, loopback mode,
+checkpoints and learners.
+
+The contract
+    ``classes``
+        The dynamic object classes (:class:`~moomdp.core.formalism.ObjectClass`), in the
+        order a state message carries them and κ lists them. Static objects (walls)
+        are the domain's own business and never travel.
+    ``counts``
+        How many objects of each class; fixed for the run.
+    ``agents``
+        The agents in agent order, each an :class:`Agent`: its id (the agent node's
+        name), the object it is (class and id within the class) and its own action
+        names. Agents may differ: two agent classes with different actions are fine.
+    ``abstracted``
+        DOO-Q's abstraction set z: the classes whose objects lose their identities in
+        κ(s, z) (sorted into a multiset). The agent's own object always keeps its place.
+    ``base_state(rng)``
+        A trial's base state, drawn from ``rng`` (the trial's own generator).
+    ``episode_start(base, rng)``
+        A fresh state for the next episode, from the base state and ``rng``. It must
+        not alias ``base``'s object lists.
+    ``step(state, joint, rng)``
+        Apply the joint action in place and return the reward every agent receives:
+        ``joint[i]`` is agent i's action index, or None when it does not act this step
+        (a single-agent learner moves one agent at a time). The agents' rules apply in
+        agent order; nature's moves (objects no agent controls, such as a prey) and
+        rules with probability below 1 draw from ``rng``, the trial's generator, and
+        from nothing else, so a trial is determined by its seed.
+        Rewards are finite and never negative: DOO-Q's optimistic update starts every
+        value at 0 and only raises it.
+    ``terminal(state)``
+        Whether the episode ends in ``state``.
+    ``render(state)``
+        The state as text rows, for ``moomdp watch``.
+    ``coded(codec)`` (optional)
+        A compiled transition over coded states (:class:`CodedDynamics`), the fast path
+        of the env server. None (the default) runs ``step`` on decoded states: slower,
+        but the same results, which :func:`moomdp.testing.check_domain` verifies for a
+        domain that has both. Import the compiled module inside ``coded``: agent nodes
+        import the domain but choose how their own kernels compile before any kernel
+        is defined.
+
+States are plain data, :data:`~moomdp.core.formalism.State`: class name -> objects in id
+order -> attribute values, one list per object, in the class's attribute order.
+
+A domain class also declares ``name`` (its registry name), ``Params`` (a frozen
+dataclass of its parameters, each field with a default and a one-line docstring,
+raising ValueError in ``__post_init__`` for values it cannot run) and, if it cannot
+host every learner, ``algorithms``. It is built as ``cls(params, gamma)``, where
+``gamma`` is the run's discount factor (a reward may use it, as Goldmine's does).
+"""
+
+from __future__ import annotations
+
+import random
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+
+from moomdp.core.codec import StateCodec
+from moomdp.core.formalism import ObjectClass, State
+
+DOES_NOT_ACT = -1
+"""An agent's entry in a coded joint action when it does not act this step."""
+
+
+@dataclass(frozen=True)
+class Agent:
+    """One agent: its node's id, the object it is, and its own actions."""
+
+    id: str
+    cls: str
+    """The class of its object."""
+    index: int
+    """Its object's id among the objects of its class."""
+    actions: tuple[str, ...]
+    """Its individual actions; action i is ``actions[i]``."""
+
+
+class CodedDynamics(Protocol):
+    """A domain's compiled transition over coded states: the env server's fast path."""
+
+    def step(
+        self,
+        slots: np.ndarray,
+        joint: np.ndarray,
+        done: np.ndarray,
+        objects: Mapping[str, np.ndarray],
+        rewards: np.ndarray,
+        terminal: np.ndarray,
+    ) -> None:
+        """For each entry i whose slot ``slots[i]`` has ``done`` RUNNING: apply
+        ``joint[i]`` (agent a's action, or -1 when it does not act) to the slot's row
+        of ``objects`` (class -> (slots, count) codes) in place, and write the reward to
+        ``rewards[i]`` and whether the new state is terminal to ``terminal[i]``."""
+
+
+class Domain(ABC):
+    """A cooperative MOO-MDP that the runtime can run; see the module docstring."""
+
+    name: ClassVar[str]
+    Params: ClassVar[type]
+    algorithms: ClassVar[tuple[str, ...] | None] = None
+    """The learners it supports (None: every one whose needs it meets)."""
+
+    classes: tuple[ObjectClass, ...]
+    counts: Mapping[str, int]
+    agents: tuple[Agent, ...]
+    abstracted: frozenset[str]
+
+    def __init__(self, params: Any, gamma: float) -> None:
+        self.params, self.gamma = params, gamma
+
+    @abstractmethod
+    def base_state(self, rng: random.Random) -> State: ...
+
+    @abstractmethod
+    def episode_start(self, base: State, rng: random.Random) -> State: ...
+
+    @abstractmethod
+    def step(self, state: State, joint: Sequence[int | None], rng: random.Random) -> float: ...
+
+    @abstractmethod
+    def terminal(self, state: State) -> bool: ...
+
+    def render(self, state: State) -> list[str]:
+        """Text rows for ``moomdp watch``; by default each class's objects."""
+        return [f"{c.name}: {state[c.name]}" for c in self.classes]
+
+    def coded(self, codec: StateCodec) -> CodedDynamics | None:
+        """The compiled transition, if the domain has one."""
+        return None
+
+    def codec(self) -> StateCodec:
+        """The codes of the domain's objects, which is what a state message carries."""
+        return StateCodec(self.classes, self.counts)
+
+    def column(self, agent: Agent) -> int:
+        """The position of ``agent``'s object among all the objects, class after class."""
+        offset = 0
+        for c in self.classes:
+            if c.name == agent.cls:
+                return offset + agent.index
+            offset += self.counts[c.name]
+        raise ValueError(f"agent {agent.id}'s class {agent.cls} is not a class of the domain")

@@ -1,0 +1,550 @@
+"""One agent's learners of one algorithm over all the trials its node runs: κ, the
+learner and the transitions it waits to learn from, per trial slot (trial number minus
+the first of the algorithm's trials on the wire). :class:`LearningAgent` is a built-in
+learner in compiled kernels, :class:`HostedAgent` a learner of your own
+(:mod:`moomdp.learners.learner`); both check a tick's entries the same way first.
+
+A tick's entries go through two compiled steps: :func:`check_entries`, which refuses a
+tick with an entry that is not the next one of a known trial before anything changes,
+then :func:`learn_entries`: per entry κ, the update of the last transition, and the
+next action, with each trial's own rows (:mod:`moomdp.learners.qtable`) and generator
+(:mod:`moomdp.learners.mt19937`), so a trial's numbers depend on nothing but its own
+observations. Both take the positions of the agent's entries in the tick, so a node
+whose run holds several algorithms hands each agent its own without copying them, and
+has every agent check before any learns. A node with one learner makes both steps one
+call, :func:`observe_entries`, as each call has a fixed cost.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from moomdp.core.algorithms import ALPHA, DOOQ_RULE, roles
+from moomdp.core.codec import StateCodec
+from moomdp.core.compiled import FLOAT, INT, VOID, Group, array, kernel
+from moomdp.core.config import RunConfig
+from moomdp.core.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
+from moomdp.core.seeding import generator, numpy_generator
+from moomdp.learners import dooq, mt19937, qlearning
+from moomdp.learners.learner import Learner, LearnerError, Observation, Setting
+from moomdp.learners.qtable import EMPTY, TABLE, QTable, add, find
+
+# columns of LearningAgent.track: the last (episode, step) observed, the (s̃, a) still
+# to learn from (PREV_ROW EMPTY: none), and the last tick with an entry of the trial (a
+# second entry in one tick is a duplicate)
+EPISODE, STEP, PREV_ROW, PREV_ACTION, SEEN = range(5)
+# LearningAgent.layout, one row per class in key order: its first and past-last
+# columns among all the objects, and whether κ abstracts it
+START, END, ABSTRACT = range(3)
+# what check_entries returns for a bad entry, as (index + 1) * len(FAULTS) + fault
+FAULTS = (
+    "",
+    "unknown or finished trial",
+    "duplicate trial",
+    "bad state entry",
+    "step out of sequence",
+    "bad objects",
+)
+N_FAULTS, BAD_OBJECTS = len(FAULTS), 5
+OPTIMISTIC, Q_LEARNING = 0, 1
+NO_JOINT = np.zeros((0, 0), np.uint8)  # the joint actions of a learner that takes none
+CODE = np.dtype(np.uint16)
+"""The object codes the kernels take: every class as two bytes, wide enough for every
+size a configuration accepts, so the kernels compiled ahead of time serve them all."""
+
+
+class Entries(NamedTuple):
+    """A tick's entries, one per trial, as the state message's columns: ``objects`` is
+    (n, objects) codes of dtype :data:`CODE`, every class's objects, class after class
+    in the domain's order."""
+
+    trials: np.ndarray
+    episode: np.ndarray
+    step: np.ndarray
+    evaluation: np.ndarray
+    reward: np.ndarray
+    done: np.ndarray
+    objects: np.ndarray
+
+
+class Settings(NamedTuple):
+    """What the kernels read of a built-in learner."""
+
+    rule: int
+    """OPTIMISTIC (DOO-Q's update and policy cache) or Q_LEARNING (with ``alpha``)."""
+    view: int
+    """The column of its own object, κ's viewpoint."""
+    n_moves: int
+    """The range of the action it sends."""
+    place: int
+    """Its agent's place value in a joint action's index (MAQL; else 1)."""
+    radix: int
+    """That index's radix (MAQL; else 0)."""
+    sparse: int
+    """Whether its rows are sparse (MAQL)."""
+    n_table: int
+    """Values per row: its actions, or MAQL's joint actions."""
+    gamma: float
+    alpha: float
+    epsilon: float
+
+
+_column, _flags = array("u4", readonly=True), array("u1", readonly=True)
+ENTRIES = Group(tuple(Entries(
+    trials=_column, episode=_column, step=_column, evaluation=_flags, reward=array("f8", readonly=True),
+    done=_flags, objects=array("u2", 2, readonly=True),
+)))  # fmt: skip
+"""A tick's entries as one argument of the kernels: straight from a message's buffers."""
+SETTINGS = Group(tuple(Settings(*[INT] * 7, FLOAT, FLOAT, FLOAT)))
+_MINE, _JOINT = array("i8", readonly=True), array("u1", 2, readonly=True)
+_TRACK, _RELEASED, _LIMITS, _LAYOUT = array("i8", 2), array("b1"), array("i8"), array("i8", 2)
+_GENERATORS = (array("u4", 2), array("i8"))  # mt19937.streams
+_ANSWERS = (array("u1"), array("u4"))  # the actions and table sizes a tick answers with
+
+
+def objects(codec: StateCodec, arrays: Mapping[str, np.ndarray]) -> np.ndarray:
+    """The (n, objects) :data:`CODE` array the kernels take, from each class's (n, count)
+    codes as a state message carries them."""
+    return np.concatenate([arrays[name] for name in codec.counts], axis=1, dtype=CODE)
+
+
+class TrialAgent:
+    """Agent ``agent_id``'s learners of ``algorithm`` (by default the run's first) in
+    every trial of ``config``, whatever learns: which trials are its, where each one
+    stands, and the check of a tick's entries against that."""
+
+    def __init__(self, config: RunConfig, agent_id: str, algorithm: str | None = None) -> None:
+        algorithm = algorithm or config.algorithms[0]
+        domain = config.domain_model
+        self.role = role = roles(algorithm, domain)[config.agent_ids.index(agent_id)]
+        self.codec = codec = domain.codec()
+        self.agent_id, self.algorithm, self.seed = agent_id, algorithm, config.seed
+        self.first_trial = config.first_trial
+        # on the wire the a-th algorithm's trial i is first_trial + a * trials + i
+        self.first = config.first_trial + config.algorithms.index(algorithm) * config.trials
+        self.slots = config.trials
+        self.observes_joint = role.observes_joint
+        counts = [codec.counts[c.name] for c in domain.classes]
+        self.track = np.zeros((self.slots, 5), np.int64)
+        self.released = np.zeros(self.slots, np.bool_)
+        ends = np.cumsum(counts)
+        self.layout = np.array(
+            [(end - n, end, c.name in role.abstracted) for c, n, end in zip(domain.classes, counts, ends)],
+            np.int64,
+        ).reshape(-1, 3)
+        self.limits = np.repeat([len(codec.values[c.name]) for c in domain.classes], counts).astype(np.int64)
+        self.class_of_column = np.repeat([c.name for c in domain.classes], counts).tolist()
+        self.ticks = 0
+        self.allocate(config)
+        for slot in range(self.slots):
+            self.start(slot)
+
+    def allocate(self, config: RunConfig) -> None:
+        """Set up what learns, for every trial slot, before the slots start."""
+
+    @property
+    def capacity(self) -> int:
+        """Rows its tables hold room for (0 if it keeps none of its own)."""
+        return 0
+
+    def start(self, slot: int) -> None:
+        """A fresh trial in ``slot``."""
+        self.track[slot] = (-1, -1, EMPTY, 0, 0)
+        self.released[slot] = False
+
+    def release(self, slot: int) -> None:
+        """Forget a finished trial; its entries are refused from now on."""
+        self.released[slot] = True
+
+    def check(self, entries: Entries, mine: np.ndarray) -> str:
+        """Why the entries at positions ``mine`` cannot be learned from this tick ("" if
+        they can): one that is not the next one of a known trial of this agent. Changes
+        nothing but what makes a second entry of a trial in the tick a duplicate."""
+        self.ticks += 1
+        fault = check_entries(entries, mine, self.first, self.ticks, self.released, self.track, self.limits)
+        return self._fault(fault, entries)
+
+    def _fault(self, fault: int, entries: Entries) -> str:
+        """What a kernel's fault code says, naming the class of a bad object."""
+        if fault % N_FAULTS != BAD_OBJECTS:
+            return FAULTS[fault % N_FAULTS]
+        row = entries.objects[fault // N_FAULTS - 1]
+        column = int(np.flatnonzero(row >= self.limits)[0])
+        return f"bad {self.class_of_column[column]} objects"
+
+    def key(self, objects: Mapping[str, Sequence[int]]) -> tuple[int, ...]:
+        """κ(s, z) of one state in codes, as the codes its rows are stored under."""
+        row = np.array([[code for name in self.codec.counts for code in objects[name]]], CODE)
+        return self._kappa(row, 0)
+
+    def _kappa(self, objects: np.ndarray, i: int) -> tuple[int, ...]:
+        """κ(s, z) of entry ``i`` of a tick's ``objects``."""
+        key = np.empty(objects.shape[1], np.int32)
+        kappa(objects, i, self.role.view, self.layout, key)
+        return tuple(key.tolist())
+
+
+class LearningAgent(TrialAgent):
+    """A built-in learner (DOO-Q or a baseline) in compiled kernels, following
+    Algorithm 1 step by step. A MAQL learner learns from the joint action u_{k-1}
+    instead of its own a_{k-1}."""
+
+    def allocate(self, config: RunConfig) -> None:
+        domain, role, joint = config.domain_model, self.role, self.observes_joint
+        n_agents, radix = len(domain.agents), len(domain.agents[0].actions)  # MAQL: agents alike
+        table_actions = radix**n_agents if joint else role.n_actions
+        # MAQL's rows are sparse: a state sees a handful of its 125 joint actions
+        self.table = QTable(len(self.limits), table_actions, self.slots, sparse=joint)
+        self.mt, self.pos = mt19937.streams(self.slots)
+        self.settings = Settings(
+            rule=OPTIMISTIC if self.algorithm in DOOQ_RULE else Q_LEARNING,
+            view=role.view,
+            n_moves=role.n_actions,
+            place=radix ** (n_agents - 1 - role.agents[0]) if joint else 1,
+            radix=radix if joint else 0,
+            sparse=int(joint),
+            n_table=table_actions,
+            gamma=float(config.gamma),
+            alpha=ALPHA,
+            epsilon=float(config.epsilon),
+        )
+
+    @property
+    def capacity(self) -> int:
+        return self.table.capacity
+
+    def start(self, slot: int) -> None:
+        """A fresh trial in ``slot``: empty table, generator (seed, trial, agent)."""
+        super().start(slot)
+        self.table.drop(slot)
+        trial = self.first_trial + slot
+        mt19937.load(self.mt, self.pos, slot, generator(self.seed, trial, self.agent_id).getstate())
+
+    def release(self, slot: int) -> None:
+        super().release(slot)
+        self.table.drop(slot)
+
+    def learn(
+        self,
+        entries: Entries,
+        mine: np.ndarray,
+        joint: np.ndarray | None,
+        actions: np.ndarray,
+        sizes: np.ndarray,
+    ) -> None:
+        """After :meth:`check` passed them: learn from the last transition of each
+        entry at ``mine`` and write its action (``NO_ACTION`` once the episode is over)
+        and its trial's Q-table size at the same positions of ``actions`` and
+        ``sizes``. ``joint`` is the (len(mine), agents) u_{k-1} of a MAQL learner."""
+        self.table.reserve(len(mine))
+        learn_entries(
+            entries, mine, NO_JOINT if joint is None else joint, self.first, self.track, self.mt, self.pos,
+            self.table.arrays(), self.settings, self.layout, actions, sizes,
+        )  # fmt: skip
+
+    def observe(
+        self,
+        entries: Entries,
+        mine: np.ndarray,
+        joint: np.ndarray | None,
+        actions: np.ndarray,
+        sizes: np.ndarray,
+    ) -> str:
+        """:meth:`check`, then :meth:`learn` if it passed, in one compiled call: a node
+        with no other learner to check first saves a call per tick.
+
+        Returns:
+            "", or the fault, with nothing changed, when an entry is not the next one of
+            a known trial.
+        """
+        self.table.reserve(len(mine))
+        self.ticks += 1
+        fault = observe_entries(
+            entries, mine, NO_JOINT if joint is None else joint, self.first, self.ticks, self.released,
+            self.track, self.mt, self.pos, self.table.arrays(), self.limits, self.settings, self.layout,
+            actions, sizes,
+        )  # fmt: skip
+        return self._fault(fault, entries)
+
+    def value(self, slot: int, key: tuple[int, ...], action: int) -> float:
+        """Q(s, a) in one trial (0 if never updated), for inspection."""
+        row = self.table.lookup(slot, key)
+        return 0.0 if row == EMPTY else max(0.0, self.table.row_values(row)[action])
+
+    def snapshot(self, slot: int) -> dict[str, Any]:
+        """Between episodes: one trial's table, generator and last episode."""
+        return {
+            "table": self.table.export(slot),
+            "rng": mt19937.state_of(self.mt, self.pos, slot),
+            "episode": int(self.track[slot, EPISODE]),
+        }
+
+    def restore(self, slot: int, snap: dict[str, Any]) -> None:
+        """Inverse of :meth:`snapshot`."""
+        self.start(slot)
+        self.table.load(slot, snap["table"])
+        mt19937.load(self.mt, self.pos, slot, snap["rng"])
+        self.track[slot, EPISODE] = snap["episode"]
+
+
+class HostedAgent(TrialAgent):
+    """A learner of your own (:mod:`moomdp.learners.learner`), ``cls``, that ``algorithm``
+    names: one instance per trial, driven entry by entry in Python."""
+
+    def __init__(self, config: RunConfig, agent_id: str, algorithm: str, cls: type[Learner]) -> None:
+        self.cls = cls
+        super().__init__(config, agent_id, algorithm)
+
+    def allocate(self, config: RunConfig) -> None:
+        self.gamma, self.epsilon, self.domain = config.gamma, config.epsilon, config.domain_model
+        self.learners: list[Learner | None] = [None] * self.slots
+
+    def start(self, slot: int) -> None:
+        """A fresh trial in ``slot``: a new learner, generator (seed, trial, agent)."""
+        super().start(slot)
+        trial = self.first_trial + slot
+        rng = numpy_generator(self.seed, trial, self.agent_id)
+        n_actions = self.role.n_actions
+        setting = Setting(self.agent_id, trial, n_actions, self.gamma, self.epsilon, self.domain, rng)
+        self.learners[slot] = self._call(trial, "__init__", self.cls, setting)
+
+    def release(self, slot: int) -> None:
+        super().release(slot)
+        self.learners[slot] = None
+
+    def observe(
+        self,
+        entries: Entries,
+        mine: np.ndarray,
+        joint: np.ndarray | None,
+        actions: np.ndarray,
+        sizes: np.ndarray,
+    ) -> str:
+        """:meth:`check`, then :meth:`learn` if it passed; see :meth:`LearningAgent.observe`."""
+        fault = self.check(entries, mine)
+        if not fault:
+            self.learn(entries, mine, joint, actions, sizes)
+        return fault
+
+    def learn(
+        self,
+        entries: Entries,
+        mine: np.ndarray,
+        joint: np.ndarray | None,
+        actions: np.ndarray,
+        sizes: np.ndarray,
+    ) -> None:
+        """After :meth:`check` passed them: each entry at ``mine`` to its trial's
+        learner, its action and table size to ``actions`` and ``sizes``.
+
+        Raises:
+            LearnerError: a learner raised, or returned what is not one of its actions.
+        """
+        n_actions = self.role.n_actions
+        for i in mine.tolist():
+            slot = int(entries.trials[i]) - self.first
+            learner = self.learners[slot]
+            obs = Observation(
+                int(entries.episode[i]), int(entries.step[i]), bool(entries.evaluation[i]),
+                float(entries.reward[i]), int(entries.done[i]),
+                self._kappa(entries.objects, i), tuple(entries.objects[i].tolist()),
+            )  # fmt: skip
+            self.track[slot, EPISODE], self.track[slot, STEP] = obs.episode, obs.step
+            trial = self.first_trial + slot
+            action = self._call(trial, "observe", learner.observe, obs)
+            size = self._call(trial, "size", learner.size)
+            if obs.done == RUNNING and not (_integer(action) and 0 <= action < n_actions):
+                raise LearnerError(
+                    f"learner {self.algorithm} returned {action!r} in trial {trial} (episode "
+                    f"{obs.episode}, step {obs.step}); {self.agent_id}'s actions are 0 to {n_actions - 1}"
+                )
+            if not (_integer(size) and 0 <= size < 2**32):
+                raise LearnerError(f"learner {self.algorithm}: size() returned {size!r}, not a count")
+            actions[i] = action if obs.done == RUNNING else NO_ACTION
+            sizes[i] = size
+
+    def _call(self, trial: int, what: str, fn: Any, *args: Any) -> Any:
+        """``fn(*args)``, a learner's own code; what it raises, as a LearnerError that
+        says where (the original is its cause)."""
+        try:
+            return fn(*args)
+        except Exception as exc:
+            message = f"learner {self.algorithm} raised in {what} in trial {trial}: {exc!r}"
+            raise LearnerError(message) from exc
+
+    def snapshot(self, slot: int) -> dict[str, Any]:
+        """Between episodes: one trial's learner, generator and last episode."""
+        learner = self.learners[slot]
+        return {
+            "learner": self._call(self.first_trial + slot, "state", learner.state),
+            "rng": learner.setting.rng.bit_generator.state,
+            "episode": int(self.track[slot, EPISODE]),
+        }
+
+    def restore(self, slot: int, snap: dict[str, Any]) -> None:
+        """Inverse of :meth:`snapshot`."""
+        self.start(slot)
+        learner = self.learners[slot]
+        self._call(self.first_trial + slot, "load", learner.load, snap["learner"])
+        learner.setting.rng.bit_generator.state = snap["rng"]
+        self.track[slot, EPISODE] = snap["episode"]
+
+
+def _integer(value: Any) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+
+# The kernels index 2-D arrays element by element and never take a row view such as
+# objects[i]: each view costs two atomic reference count updates, which were a quarter
+# of an agent's time.
+
+
+@kernel(inline=True)
+def kappa(objects: np.ndarray, i: int, view: int, layout: np.ndarray, key: np.ndarray) -> None:
+    """κ(s, z) of entry ``i`` into ``key``: the agent's own object (column ``view``),
+    then every class's objects in order without it; a class ``layout`` marks
+    abstracted is a multiset (sorted codes)."""
+    key[0] = objects[i, view]
+    j = 1
+    for c in range(layout.shape[0]):
+        lo = j
+        for o in range(layout[c, START], layout[c, END]):
+            if o != view:
+                key[j] = objects[i, o]
+                j += 1
+        if layout[c, ABSTRACT]:
+            _sort(key, lo, j)
+
+
+@kernel(inline=True)
+def _sort(key: np.ndarray, lo: int, hi: int) -> None:
+    """Sort ``key[lo:hi]`` in place (insertion sort: a handful of codes)."""
+    for a in range(lo + 1, hi):
+        code = key[a]
+        b = a - 1
+        while b >= lo and key[b] > code:
+            key[b + 1] = key[b]
+            b -= 1
+        key[b + 1] = code
+
+
+@kernel(export=(INT, (ENTRIES, _MINE, INT, INT, _RELEASED, _TRACK, _LIMITS)))
+def check_entries(entries, mine, first, tick, released, track, limits):  # fmt: skip
+    """See :meth:`LearningAgent.check`. Returns 0, or the first bad entry as
+    ``(i + 1) * len(FAULTS) + fault``."""
+    trials, episode, step, evaluation, reward, done, objects = entries
+    n_faults = N_FAULTS
+    slots = len(track)
+    for j in range(len(mine)):
+        i = mine[j]
+        s = np.int64(trials[i]) - first
+        if s < 0 or s >= slots or released[s]:
+            return (i + 1) * n_faults + 1
+        if track[s, SEEN] == tick:
+            return (i + 1) * n_faults + 2
+        track[s, SEEN] = tick
+        if evaluation[i] > 1 or done[i] > 2 or not (reward[i] >= 0.0 and reward[i] < np.inf):
+            return (i + 1) * n_faults + 3
+        if step[i] == 0:
+            in_sequence = episode[i] > track[s, EPISODE]
+        else:
+            in_sequence = episode[i] == track[s, EPISODE] and step[i] == track[s, STEP] + 1
+        if not in_sequence:
+            return (i + 1) * n_faults + 4
+        for o in range(objects.shape[1]):
+            if objects[i, o] >= limits[o]:
+                return (i + 1) * n_faults + BAD_OBJECTS
+    return 0
+
+
+@kernel(export=(INT, (
+    ENTRIES, _MINE, _JOINT, INT, INT, _RELEASED, _TRACK, *_GENERATORS, TABLE, _LIMITS, SETTINGS, _LAYOUT,
+    *_ANSWERS,
+)))  # fmt: skip
+def observe_entries(
+    entries, mine, joint, first, tick, released, track, mt, pos, table, limits, settings, layout,
+    actions, sizes,
+):  # fmt: skip
+    """:func:`check_entries`, then :func:`learn_entries` if it passed; see
+    :meth:`LearningAgent.observe`."""
+    fault = check_entries(entries, mine, first, tick, released, track, limits)
+    if fault == 0:
+        learn_entries(entries, mine, joint, first, track, mt, pos, table, settings, layout, actions, sizes)
+    return fault
+
+
+@kernel(export=(VOID, (
+    ENTRIES, _MINE, _JOINT, INT, _TRACK, *_GENERATORS, TABLE, SETTINGS, _LAYOUT, *_ANSWERS,
+)))  # fmt: skip
+def learn_entries(entries, mine, joint, first, track, mt, pos, table, settings, layout, actions, sizes):
+    """See :meth:`LearningAgent.learn`; ``joint[j]`` belongs to entry ``mine[j]``."""
+    trials, episode, step, evaluation, reward, done, objects = entries
+    keys, owner, q, best, policy, index, counts, free, filled, head, links, values, free_entries = table
+    rule, view, n_moves, place, radix, sparse, n_table, gamma, alpha, epsilon = settings
+    key = np.empty(keys.shape[1], np.int32)
+    for j in range(len(mine)):
+        i = mine[j]
+        s = np.int64(trials[i]) - first
+        kappa(objects, i, view, layout, key)
+        learning = evaluation[i] == 0
+        if step[i] == 0:
+            track[s, PREV_ROW] = EMPTY
+        track[s, EPISODE] = episode[i]
+        track[s, STEP] = step[i]
+        prev = track[s, PREV_ROW]
+        # the row of the state, which the agent acts in while the episode runs, is the
+        # s' of the update too: one probe of the index instead of two. A row just added
+        # bootstraps as 0, like a state never seen.
+        row = EMPTY
+        if done[i] == RUNNING:
+            row = (
+                add(index, keys, owner, counts, free, s, key)
+                if learning
+                else find(index, keys, owner, s, key)
+            )
+        if prev != EMPTY and learning:
+            action = track[s, PREV_ACTION]
+            if radix:
+                action = 0
+                for o in range(joint.shape[1]):
+                    action = action * radix + joint[j, o]
+            following = row
+            if done[i] == TRUNCATED:
+                following = find(index, keys, owner, s, key)
+            if rule == OPTIMISTIC:
+                target = reward[i]
+                if following != EMPTY:
+                    target += gamma * best[following]
+                filled[s] += dooq.update(q, best, policy, prev, action, target)
+            elif sparse:
+                target = reward[i]
+                if done[i] != TERMINAL:
+                    target += gamma * qlearning.sparse_max_value(head, links, values, following)
+                filled[s] += qlearning.sparse_update(
+                    head, links, values, counts, free_entries, prev, action, target, alpha
+                )
+            else:
+                target = reward[i]
+                if done[i] != TERMINAL:
+                    target += gamma * qlearning.max_value(q, following)
+                filled[s] += qlearning.update(q, prev, action, target, alpha)
+        track[s, PREV_ROW] = EMPTY
+        if done[i] != RUNNING:
+            actions[i] = NO_ACTION
+        else:
+            if rule == OPTIMISTIC:
+                action = dooq.act(policy, row, learning, epsilon, n_moves, mt, pos, s)
+            elif sparse:
+                action = qlearning.sparse_act(
+                    head, links, values, n_table, row, learning, epsilon, n_moves, place, mt, pos, s
+                )
+            else:
+                action = qlearning.act(q, row, learning, epsilon, n_moves, place, mt, pos, s)
+            actions[i] = action
+            if learning:
+                track[s, PREV_ROW] = row
+                track[s, PREV_ACTION] = action
+        sizes[i] = filled[s]

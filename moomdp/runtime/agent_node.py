@@ -1,0 +1,249 @@
+"""An agent node: one agent's learners (one per trial and algorithm), fed by ``state``.
+
+It subscribes to ``config``, ``control`` and ``state``, never to ``action/**``: nothing
+it receives carries another agent's action, except the joint actions of the trials of a
+learner that must observe them (MAQL), which the state messages carry.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from moomdp.core.algorithms import hosted
+from moomdp.core.config import RunConfig
+from moomdp.core.protocol import (
+    ACTION_COLUMNS,
+    STATE_COLUMNS,
+    ProtocolError,
+    column_bytes,
+    columns,
+    decode,
+    encode,
+    field,
+)
+from moomdp.learners import learner
+from moomdp.learners.agent import Entries, HostedAgent, LearningAgent, TrialAgent, objects
+from moomdp.runtime.bus import Bus
+from moomdp.runtime.component import Participant, RunError
+
+SLOW = 1.0
+"""Seconds a tick that grew the Q-tables may take before the node warns that it did:
+the env server sends a tick's state again after 1 s without every answer, and this
+says why the answer was late (DQL's tables, gigabytes by the end, take seconds)."""
+
+
+def _learner_failure_ends_run(method: Callable) -> Callable:
+    """A method of the node's that runs learners' code: a learner of one's own that
+    fails (a LearnerError) ends the run, with its traceback in the log."""
+
+    @functools.wraps(method)
+    def call(self: AgentNode, *args: Any) -> Any:
+        try:
+            return method(self, *args)
+        except learner.LearnerError as exc:
+            self.log.error("%s", exc, exc_info=exc.__cause__)
+            raise RunError(str(exc)) from None
+
+    return call
+
+
+class AgentTrial:
+    """What the node keeps per trial: its slot of the agent of its algorithm."""
+
+    def __init__(self, agent: TrialAgent, slot: int) -> None:
+        self.agent, self.slot = agent, slot
+
+    def snapshot(self) -> dict[str, Any]:
+        return self.agent.snapshot(self.slot)
+
+    def restore(self, snap: dict[str, Any]) -> None:
+        self.agent.restore(self.slot, snap)
+
+
+class AgentNode(Participant):
+    """Agent ``agent_id`` (one of the domain's agents, or ``saql``) of run ``run_id``.
+
+    ``learners``: the learners of your own (``MODULE:CLASS``) it may run; it imports
+    them now, and never one that only the run configuration names.
+
+    Raises:
+        LearnerError: one of ``learners`` cannot be loaded.
+    """
+
+    role = "agent"
+
+    def __init__(
+        self,
+        bus: Bus,
+        run_id: str,
+        agent_id: str,
+        timeout: float = 30.0,
+        state_dir: Path | None = None,
+        learners: Sequence[str] = (),
+    ) -> None:
+        self.ident = agent_id
+        self.learner_classes = {spec: learner.load(spec) for spec in learners}
+        super().__init__(bus, run_id, timeout, state_dir)
+        self.last_tick = 0
+        self.last_reply = b""  # the answer to last_tick, sent again if its state comes again
+        self.action_key = self.keys.action(agent_id)
+        bus.subscribe(self.keys.state, self._on_state, stream=True)
+
+    @_learner_failure_ends_run
+    def configure(self, config: RunConfig) -> None:
+        if self.ident not in config.agent_ids:
+            raise RunError(
+                f"agent id {self.ident} is not in run {config.run_id} "
+                f"(its agents are {', '.join(config.agent_ids)})"
+            )
+        self.codec = config.domain_model.codec()
+        self.n_agents = len(config.domain_model.agents)
+        self.radix = len(config.domain_model.agents[0].actions)  # of a joint action (MAQL: agents alike)
+        self.agents = [self._agent(config, a) for a in config.algorithms]
+        self.first, self.period = config.first_trial, config.trials  # trials of each algorithm
+        self.trials = {t: self._place(t) for t in config.trial_numbers}
+
+    def _agent(self, config: RunConfig, algorithm: str) -> TrialAgent:
+        """This agent's learners of ``algorithm``."""
+        if not hosted(algorithm):
+            return LearningAgent(config, self.ident, algorithm)
+        if algorithm not in self.learner_classes:
+            raise RunError(
+                f"run {config.run_id} runs the learner {algorithm}, which {self.ident} was not "
+                f"started with: start it with --learner {algorithm}"
+            )
+        return HostedAgent(config, self.ident, algorithm, self.learner_classes[algorithm])
+
+    def new_trial(self, trial: int) -> AgentTrial:
+        handle = self._place(trial)
+        handle.agent.start(handle.slot)
+        return handle
+
+    def release(self, trials: Sequence[int]) -> None:
+        for trial in trials:
+            if trial in self.trials:
+                self.trials[trial].agent.release(self.trials[trial].slot)
+        super().release(trials)
+
+    @_learner_failure_ends_run
+    def snapshot(self) -> dict:
+        return super().snapshot()
+
+    @_learner_failure_ends_run
+    def restore(self, state: dict, tick_base: int) -> None:
+        super().restore(state, tick_base)
+        for trial in self.released:
+            handle = self._place(trial)
+            handle.agent.release(handle.slot)
+
+    def _place(self, trial: int) -> AgentTrial:
+        """The agent (that of the trial's algorithm) and slot of a trial on the wire."""
+        a, slot = divmod(trial - self.first, self.period)
+        return AgentTrial(self.agents[a], slot)
+
+    def rewind(self, tick_base: int) -> None:
+        self.last_tick, self.last_reply = tick_base, b""
+
+    @_learner_failure_ends_run
+    def _on_state(self, key: str, payload: bytes) -> None:
+        if self.config is None:
+            self.rejections.add(key, "state before the configuration")
+            return
+        try:
+            msg = decode(payload, "state", self.keys.run_id)
+            tick = field(msg, "tick", int)
+            if tick == self.last_tick and self.last_reply:
+                # the env server sent it again: our answer is what it lacks, or another's is
+                self.log.warning("the state of tick %d came again; answering it again", tick)
+                self.bus.publish(self.action_key, self.last_reply)
+                return
+            if tick <= self.last_tick:
+                raise ProtocolError("stale tick")
+            e = columns(msg, STATE_COLUMNS)
+            n = len(e["trial"])
+            entries = Entries(
+                e["trial"], e["episode"], e["step"], e["evaluation"], e["reward"], e["done"],
+                objects(self.codec, self.codec.arrays(msg.get("objects"), n)),
+            )  # fmt: skip
+            parts = self._parts(entries.trials)
+            joint = [self._joint(msg, len(mine)) if agent.observes_joint else None for agent, mine in parts]
+        except ProtocolError as exc:
+            self.rejections.add(key, exc.reason)
+            return
+        actions, sizes = np.empty(n, np.uint8), np.empty(n, np.uint32)
+        fault = self._learn(tick, entries, parts, joint, actions, sizes)
+        if fault:
+            self.rejections.add(key, fault)
+            return
+        self.last_tick = tick
+        reply = column_bytes(ACTION_COLUMNS, actions=actions, entries=sizes)
+        self.last_reply = encode("action", self.keys.run_id, agent=self.ident, tick=tick, **reply)
+        self.bus.publish(self.action_key, self.last_reply)
+
+    def _learn(
+        self,
+        tick: int,
+        entries: Entries,
+        parts: list[tuple[TrialAgent, np.ndarray]],
+        joint: list[np.ndarray | None],
+        actions: np.ndarray,
+        sizes: np.ndarray,
+    ) -> str:
+        """Each agent's entries to it, their actions and table sizes to ``actions`` and
+        ``sizes``; returns "", or the fault of a tick that changed nothing."""
+        if len(parts) == 1:  # check and learn in one call: each call has a fixed cost
+            ((agent, mine),) = parts
+            return self._timed(tick, agent, agent.observe, entries, mine, joint[0], actions, sizes)
+        # every agent checks its entries before any learns: a bad tick changes nothing
+        fault = next(filter(None, (agent.check(entries, mine) for agent, mine in parts)), "")
+        if not fault:
+            for (agent, mine), u in zip(parts, joint):
+                self._timed(tick, agent, agent.learn, entries, mine, u, actions, sizes)
+        return fault
+
+    def _timed(self, tick: int, agent: TrialAgent, learn: Callable[..., Any], *args: Any) -> Any:
+        """``learn(*args)``, one of ``agent``'s, saying when its Q-tables grew and how long
+        that took; returns its result."""
+        rows, start = agent.capacity, time.monotonic()
+        result = learn(*args)
+        if agent.capacity != rows:
+            took = time.monotonic() - start
+            self.log.log(
+                logging.WARNING if took >= SLOW else logging.INFO,
+                "its %s Q-tables grew to %d rows in tick %d, which took %.1f s",
+                agent.algorithm, agent.capacity, tick, took,
+            )  # fmt: skip
+        return result
+
+    def _parts(self, trials: np.ndarray) -> list[tuple[TrialAgent, np.ndarray]]:
+        """Each agent (one per algorithm) with the positions of its entries in the tick.
+
+        Raises:
+            ProtocolError: an entry of no algorithm's trial.
+        """
+        if len(self.agents) == 1:  # the agent's own check tells a trial out of range
+            return [(self.agents[0], np.arange(len(trials)))]
+        which = (trials.astype(np.int64) - self.first) // self.period
+        parts = [(agent, np.flatnonzero(which == a)) for a, agent in enumerate(self.agents)]
+        if sum(len(mine) for _, mine in parts) != len(trials):
+            raise ProtocolError("unknown or finished trial")
+        return parts
+
+    def _joint(self, msg: dict, n: int) -> np.ndarray:
+        """The (n, agents) joint actions u_{k-1} that led to the ``n`` entries of MAQL's
+        trials, in entry order.
+
+        Raises:
+            ProtocolError: the message has none, or not one valid action per agent and entry.
+        """
+        joint = np.frombuffer(field(msg, "joint", bytes), np.uint8)
+        if len(joint) != n * self.n_agents or (n and joint.max() >= self.radix):
+            raise ProtocolError("bad joint actions")
+        return joint.reshape(n, self.n_agents)

@@ -1,0 +1,188 @@
+"""The environments of every trial the env server runs: each trial's base state, its
+generator and the episode in progress, kept in arrays of object codes (the state as
+it goes on the wire) so one compiled call steps all the trials of a tick."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+
+from moomdp.core.compiled import kernel
+from moomdp.core.domain import DOES_NOT_ACT, Domain
+from moomdp.core.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
+from moomdp.core.seeding import generator
+
+
+class Environments:
+    """The trials ``first, first + 1, ...`` of a run, one slot each; slot s is trial
+    ``first + s % period`` of its algorithm (``period``: the trials of each).
+
+    A trial's generator ``(seed, trial, "env")`` draws the base state first, then each
+    episode's start and whatever the domain draws while it runs (nature's moves, rules
+    with probability below 1), so the states depend only on the episode sequence.
+
+    The transition is the domain's compiled one when it has one, else its ``step`` on
+    the decoded state of each trial.
+    """
+
+    def __init__(self, domain: Domain, gamma: float, seed: int, first: int, slots: int, period: int) -> None:
+        self.domain, self.gamma, self.seed, self.first, self.period = domain, gamma, seed, first, period
+        self.codec = codec = domain.codec()
+        self.dynamics = domain.coded(codec)
+        self.rngs: list[random.Random | None] = [None] * slots
+        self.base: list[dict | None] = [None] * slots
+        # each class's objects as on the wire, per slot
+        self.objects = {name: np.zeros((slots, n), codec.dtype[name]) for name, n in codec.counts.items()}
+        self.episode = np.full(slots, -1, np.int64)
+        self.step = np.zeros(slots, np.int64)
+        self.cap = np.zeros(slots, np.int64)
+        self.done = np.full(slots, TERMINAL, np.int64)
+        self.evaluation = np.zeros(slots, np.bool_)
+        self.reward = np.zeros(slots)
+        self.ret = np.zeros(slots)
+        self.discounted = np.zeros(slots)
+        # a tick's entries as they go on the wire: (trial, episode, step), (evaluation, done)
+        self.out_u4 = np.zeros((3, slots), np.uint32)
+        self.out_u1 = np.zeros((2, slots), np.uint8)
+        self.out_reward = np.zeros(slots)
+        # a tick's transitions: each entry's reward and whether it ended in a terminal state
+        self.step_reward = np.zeros(slots)
+        self.step_terminal = np.zeros(slots, np.bool_)
+
+    def new_trial(self, slot: int) -> None:
+        """Draw trial ``slot``'s base state from its fresh generator."""
+        rng = self.rngs[slot] = generator(self.seed, self.first + slot % self.period, "env")
+        self.base[slot] = self.domain.base_state(rng)
+        self.episode[slot], self.done[slot] = -1, TERMINAL
+
+    def start(self, slot: int, episode: int, evaluation: bool, cap: int) -> None:
+        """Begin episode ``episode`` of trial ``slot`` (cap 0: no step cap)."""
+        if episode != self.episode[slot] + 1 or self.done[slot] == RUNNING:
+            raise ValueError(
+                f"trial {self.first + slot}: episode {episode} does not follow {self.episode[slot]}"
+            )
+        self._store(slot, self.domain.episode_start(self.base[slot], self.rngs[slot]))
+        self.episode[slot], self.evaluation[slot], self.cap[slot] = episode, evaluation, cap
+        self.step[slot] = 0
+        self.reward[slot] = self.ret[slot] = self.discounted[slot] = 0.0
+        self.done[slot] = RUNNING
+
+    def _store(self, slot: int, state: dict) -> None:
+        for name, codes in self.codec.code(state).items():
+            self.objects[name][slot] = codes
+
+    def state(self, slot: int) -> dict:
+        """Trial ``slot``'s current state, decoded (attribute lists)."""
+        decoded = self.codec.attributes({name: a[slot].tolist() for name, a in self.objects.items()})
+        return {name: [list(o) for o in objs] for name, objs in decoded.items()}
+
+    def snapshot(self, slot: int) -> dict:
+        """Between episodes: which one was last, and the generator."""
+        return {"episode": int(self.episode[slot]), "rng": self.rngs[slot].getstate()}
+
+    def restore(self, slot: int, snap: dict) -> None:
+        self.new_trial(slot)
+        self.rngs[slot].setstate(snap["rng"])
+        self.episode[slot] = snap["episode"]
+
+    def entries(self, slots: np.ndarray) -> tuple[dict[str, bytes], dict[str, bytes]]:
+        """The state message's columns and objects for the trials ``slots``, in order."""
+        n = len(slots)
+        gather(
+            slots, self.first, self.episode, self.step, self.evaluation, self.done, self.reward,
+            self.out_u4, self.out_u1, self.out_reward,
+        )  # fmt: skip
+        u4, u1 = self.out_u4[:, :n], self.out_u1[:, :n]
+        columns = {
+            "trial": u4[0].tobytes(),
+            "episode": u4[1].tobytes(),
+            "step": u4[2].tobytes(),
+            "evaluation": u1[0].tobytes(),
+            "reward": self.out_reward[:n].tobytes(),
+            "done": u1[1].tobytes(),
+        }
+        return columns, {name: a.take(slots, axis=0).tobytes() for name, a in self.objects.items()}
+
+    def act(self, slots: np.ndarray, joint: np.ndarray) -> None:
+        """Apply joint action ``joint[i]`` (an action per agent, or ``DOES_NOT_ACT``) in
+        each trial ``slots[i]`` whose episode is running."""
+        n = len(slots)
+        rewards, terminal = self.step_reward[:n], self.step_terminal[:n]
+        if self.dynamics is not None:
+            self.dynamics.step(slots, joint, self.done, self.objects, rewards, terminal)
+        else:
+            for i, s in enumerate(slots.tolist()):
+                if self.done[s] != RUNNING:
+                    continue
+                state = self.state(s)
+                actions = [None if u == DOES_NOT_ACT else u for u in joint[i].tolist()]
+                rewards[i] = self.domain.step(state, actions, self.rngs[s])
+                terminal[i] = self.domain.terminal(state)
+                self._store(s, state)
+        record(
+            slots, rewards, terminal, self.gamma, self.step, self.cap, self.done, self.reward, self.ret,
+            self.discounted,
+        )  # fmt: skip
+
+
+@kernel
+def gather(slots, first, episode, step, evaluation, done, reward, out_u4, out_u1, out_reward):  # fmt: skip
+    for i in range(len(slots)):
+        s = slots[i]
+        out_u4[0, i], out_u4[1, i], out_u4[2, i] = s + first, episode[s], step[s]
+        out_u1[0, i], out_u1[1, i] = evaluation[s], done[s]
+        out_reward[i] = reward[s]
+
+
+@kernel
+def record(slots, rewards, terminal, gamma, step, cap, done, reward, ret, discounted):  # fmt: skip
+    """Count each running entry's step, its reward and returns, and whether it ended."""
+    for i in range(len(slots)):
+        s = slots[i]
+        if done[s] != RUNNING:
+            continue
+        r = rewards[i]
+        discounted[s] += gamma ** np.float64(step[s]) * r
+        ret[s] += r
+        reward[s] = r
+        step[s] += 1
+        if terminal[i]:
+            done[s] = TERMINAL
+        elif cap[s] and step[s] >= cap[s]:
+            done[s] = TRUNCATED
+
+
+@kernel
+def joint_actions(replies, slots, done, agent_of, agent_move, joint, ended) -> int:  # fmt: skip
+    """Each running entry's joint action from the nodes' action bytes ``replies``
+    (node, entry): node ``a``'s action ``u`` is action ``agent_move[a, u]`` of agent
+    ``agent_of[a, u]``; the other agents do not act. The entries whose episode is
+    over go to ``ended``, in order; returns how many."""
+    n_ended = 0
+    for i in range(len(slots)):
+        joint[i, :] = DOES_NOT_ACT
+        if done[slots[i]] == RUNNING:
+            for a in range(len(replies)):
+                u = replies[a, i]
+                joint[i, agent_of[a, u]] = agent_move[a, u]
+        else:
+            ended[n_ended] = i
+            n_ended += 1
+    return n_ended
+
+
+ACTION_FAULTS = ("", "action out of range", "action for an episode that is over")
+
+
+@kernel
+def action_fault(actions, slots, done, limit) -> int:  # fmt: skip
+    """0 if one agent's ``actions`` are in range for the running entries and
+    ``NO_ACTION`` for the ones whose episode is over, else the ``ACTION_FAULTS`` index."""
+    for i in range(len(slots)):
+        if done[slots[i]] == RUNNING:
+            if actions[i] >= limit:
+                return 1
+        elif actions[i] != NO_ACTION:
+            return 2
+    return 0
