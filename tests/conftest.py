@@ -1,6 +1,7 @@
 import os
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -20,6 +21,20 @@ def spawn(*args: str) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "moomdp", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
+
+
+def run_killing_an_agent(args: list[str], run_id: str, agent: str, cwd=None) -> None:
+    """``moomdp run ARGS`` with ``agent``'s process SIGKILLed 7 s in: it must restart the
+    agent and end well."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "moomdp", "run", *args, "--run-id", run_id],
+        cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    time.sleep(7)
+    subprocess.run(["pkill", "-9", "-f", f"agent --agent {agent} --run-id {run_id}"], check=True)
+    _, err = proc.communicate(timeout=240)
+    assert proc.returncode == 0, err
+    assert f"{agent} exited with code -9; restarting it" in err
 
 
 def one_line_error(proc: subprocess.CompletedProcess | subprocess.Popen, stderr: str) -> str:

@@ -98,8 +98,9 @@ def wait_until_joined(endpoint: str, run_id: str, count: int, timeout: float = 6
         bus.close()
 
 
-def garbage(endpoint, run_id, seconds):
-    """Publish malformed and hostile messages on every key of the run for ``seconds``:
+def garbage(endpoint, run_id, seconds, components):
+    """Once ``components`` of the run have joined (so that every one receives some),
+    publish malformed and hostile messages on every key of the run for ``seconds``:
     random bytes, another schema version, another run, wrong types, stale steps,
     actions for other agents and oversized payloads."""
     keys = Keys(run_id)
@@ -113,6 +114,9 @@ def garbage(endpoint, run_id, seconds):
     bus = ZenohBus(zenoh_config("client", [endpoint]))
     sent = rounds = 0
     try:
+        joined = time.monotonic() + 60
+        while len(bus.live_tokens(keys.alive_all, timeout=1.0)) < components:
+            assert time.monotonic() < joined, "the run's components never all joined"
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             for key, kind in kinds.items():
@@ -151,7 +155,7 @@ def test_components_started_by_hand_in_any_order_match_loopback(router, tmp_path
     for name in names:
         procs[name] = spawn(*parts[name])
         time.sleep(0.3)
-    sent = garbage(router, "run", 2.0)
+    sent = garbage(router, "run", 2.0, len(parts))
     for name, proc in procs.items():
         out, err = proc.communicate(timeout=120)
         assert proc.returncode == 0, (name, err)

@@ -2,14 +2,11 @@
 runtime holds it to, and the example learner run distributed, through a killed and
 resumed agent, with the results of loopback."""
 
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import moomdp, one_line_error
+from conftest import moomdp, one_line_error, run_killing_an_agent
 
 from examples import hysteretic
 from examples.hysteretic import ALPHA, BETA, HystereticQ
@@ -201,16 +198,5 @@ def test_a_package_of_ones_own_runs_distributed_through_a_killed_agent_as_in_loo
         "dooq",
         "mylearners.hysteretic:HystereticQ",
     }
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "moomdp", "run", *RUN, "--run-id", "own-killed", "--out", "killed"],
-        cwd=tmp_path,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    time.sleep(7)
-    subprocess.run(["pkill", "-9", "-f", "agent --agent miner-1 --run-id own-killed"], check=True)
-    _, err = proc.communicate(timeout=240)
-    assert proc.returncode == 0, err
-    assert "miner-1 exited with code -9; restarting it" in err
+    run_killing_an_agent([*RUN, "--out", "killed"], "own-killed", "miner-1", cwd=tmp_path)
     assert (tmp_path / "killed" / "results.csv").read_text() == clean

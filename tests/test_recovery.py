@@ -3,12 +3,10 @@ those of a run without the fault. Plus the checkpoint files' own guarantees."""
 
 import os
 import signal
-import subprocess
-import sys
 import time
 
 import pytest
-from conftest import loopback_results, spawn
+from conftest import loopback_results, run_killing_an_agent, spawn
 
 from moomdp.runtime.checkpoint import CheckpointError, read_manifests, read_part, write_manifest, write_part
 
@@ -94,17 +92,7 @@ def test_killing_the_orchestrator_while_checkpoints_are_written(router, tmp_path
 
 
 def test_run_supervises_and_restarts_a_killed_agent(tmp_path, clean_csv):
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "moomdp", "run", *RUN, "--run-id", "supervised", "--out", str(tmp_path)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    time.sleep(7)
-    subprocess.run(["pkill", "-9", "-f", "agent --agent miner-2 --run-id supervised"], check=True)
-    out, err = proc.communicate(timeout=180)
-    assert proc.returncode == 0, err
-    assert "miner-2 exited with code -9; restarting it" in err
+    run_killing_an_agent([*RUN, "--out", str(tmp_path)], "supervised", "miner-2")
     assert (tmp_path / "results.csv").read_text() == clean_csv
 
 

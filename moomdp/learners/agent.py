@@ -175,6 +175,39 @@ class TrialAgent:
         column = int(np.flatnonzero(row >= self.limits)[0])
         return f"bad {self.class_of_column[column]} objects"
 
+    def learn(
+        self,
+        entries: Entries,
+        mine: np.ndarray,
+        joint: np.ndarray | None,
+        actions: np.ndarray,
+        sizes: np.ndarray,
+    ) -> None:
+        """After :meth:`check` passed them: learn from the last transition of each
+        entry at ``mine`` and write its action (``NO_ACTION`` once the episode is over)
+        and its trial's table size at the same positions of ``actions`` and ``sizes``.
+        ``joint`` is the (len(mine), agents) u_{k-1} of a learner that observes it."""
+        raise NotImplementedError
+
+    def observe(
+        self,
+        entries: Entries,
+        mine: np.ndarray,
+        joint: np.ndarray | None,
+        actions: np.ndarray,
+        sizes: np.ndarray,
+    ) -> str:
+        """:meth:`check`, then :meth:`learn` if it passed.
+
+        Returns:
+            "", or the fault, with nothing changed, when an entry is not the next one of
+            a known trial.
+        """
+        fault = self.check(entries, mine)
+        if not fault:
+            self.learn(entries, mine, joint, actions, sizes)
+        return fault
+
     def key(self, objects: Mapping[str, Sequence[int]]) -> tuple[int, ...]:
         """κ(s, z) of one state in codes, as the codes its rows are stored under."""
         row = np.array([[code for name in self.codec.counts for code in objects[name]]], CODE)
@@ -235,10 +268,6 @@ class LearningAgent(TrialAgent):
         actions: np.ndarray,
         sizes: np.ndarray,
     ) -> None:
-        """After :meth:`check` passed them: learn from the last transition of each
-        entry at ``mine`` and write its action (``NO_ACTION`` once the episode is over)
-        and its trial's Q-table size at the same positions of ``actions`` and
-        ``sizes``. ``joint`` is the (len(mine), agents) u_{k-1} of a MAQL learner."""
         self.table.reserve(len(mine))
         learn_entries(
             entries, mine, NO_JOINT if joint is None else joint, self.first, self.track, self.mt, self.pos,
@@ -254,12 +283,7 @@ class LearningAgent(TrialAgent):
         sizes: np.ndarray,
     ) -> str:
         """:meth:`check`, then :meth:`learn` if it passed, in one compiled call: a node
-        with no other learner to check first saves a call per tick.
-
-        Returns:
-            "", or the fault, with nothing changed, when an entry is not the next one of
-            a known trial.
-        """
+        with no other learner to check first saves a call per tick."""
         self.table.reserve(len(mine))
         self.ticks += 1
         fault = observe_entries(
@@ -315,20 +339,6 @@ class HostedAgent(TrialAgent):
         super().release(slot)
         self.learners[slot] = None
 
-    def observe(
-        self,
-        entries: Entries,
-        mine: np.ndarray,
-        joint: np.ndarray | None,
-        actions: np.ndarray,
-        sizes: np.ndarray,
-    ) -> str:
-        """:meth:`check`, then :meth:`learn` if it passed; see :meth:`LearningAgent.observe`."""
-        fault = self.check(entries, mine)
-        if not fault:
-            self.learn(entries, mine, joint, actions, sizes)
-        return fault
-
     def learn(
         self,
         entries: Entries,
@@ -337,8 +347,7 @@ class HostedAgent(TrialAgent):
         actions: np.ndarray,
         sizes: np.ndarray,
     ) -> None:
-        """After :meth:`check` passed them: each entry at ``mine`` to its trial's
-        learner, its action and table size to ``actions`` and ``sizes``.
+        """Each entry at ``mine`` to its trial's learner, in Python.
 
         Raises:
             LearnerError: a learner raised, or returned what is not one of its actions.
