@@ -22,7 +22,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from moomdp.app.cli import config_flags
+from moomdp.app.flags import config_flags
 from moomdp.app.launch import cli_process, free_port, wait_for_port
 from moomdp.core.config import RunConfig
 

@@ -164,7 +164,8 @@ class TrialAgent:
         they can): one that is not the next one of a known trial of this agent. Changes
         nothing but what makes a second entry of a trial in the tick a duplicate."""
         self.ticks += 1
-        fault = check_entries(entries, mine, self.first, self.ticks, self.released, self.track, self.limits)
+        known = (self.first, self.ticks, self.released, self.track, self.limits)
+        fault = check_entries(tuple(entries), mine, *known)  # a tuple: see LearningAgent.values
         return self._fault(fault, entries)
 
     def _fault(self, fault: int, entries: Entries) -> str:
@@ -244,6 +245,8 @@ class LearningAgent(TrialAgent):
             alpha=ALPHA,
             epsilon=float(config.epsilon),
         )
+        # what the kernels take: tuples, which numba takes apart in half a NamedTuple's time
+        self.values = tuple(self.settings)
 
     @property
     def capacity(self) -> int:
@@ -270,8 +273,8 @@ class LearningAgent(TrialAgent):
     ) -> None:
         self.table.reserve(len(mine))
         learn_entries(
-            entries, mine, NO_JOINT if joint is None else joint, self.first, self.track, self.mt, self.pos,
-            self.table.arrays(), self.settings, self.layout, actions, sizes,
+            tuple(entries), mine, NO_JOINT if joint is None else joint, self.first, self.track, self.mt,
+            self.pos, self.table.arrays(), self.values, self.layout, actions, sizes,
         )  # fmt: skip
 
     def observe(
@@ -287,8 +290,8 @@ class LearningAgent(TrialAgent):
         self.table.reserve(len(mine))
         self.ticks += 1
         fault = observe_entries(
-            entries, mine, NO_JOINT if joint is None else joint, self.first, self.ticks, self.released,
-            self.track, self.mt, self.pos, self.table.arrays(), self.limits, self.settings, self.layout,
+            tuple(entries), mine, NO_JOINT if joint is None else joint, self.first, self.ticks, self.released,
+            self.track, self.mt, self.pos, self.table.arrays(), self.limits, self.values, self.layout,
             actions, sizes,
         )  # fmt: skip
         return self._fault(fault, entries)

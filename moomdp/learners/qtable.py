@@ -126,9 +126,10 @@ class QTable:
         self.index = np.full(size, EMPTY, np.int32)
         self.counts[CELLS] = rehash(self.index, self.keys, self.owner, rows)
 
-    def arrays(self) -> Arrays:
-        """The arrays the compiled rules take."""
-        return Arrays(*(getattr(self, name) for name in Arrays._fields))
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """The arrays the compiled rules take, in :class:`Arrays` order, as a plain tuple:
+        numba takes a call's arguments apart in half the time when it is not a NamedTuple."""
+        return tuple(getattr(self, name) for name in Arrays._fields)
 
     def rows_of(self, slot: int) -> np.ndarray:
         """The rows a slot owns, in row order."""
