@@ -143,19 +143,22 @@ def field(msg: dict[str, Any], name: str, typ: type | tuple[type, ...]) -> Any:
 
 
 def columns(msg: dict[str, Any], types: dict[str, np.dtype]) -> dict[str, np.ndarray]:
-    """The column fields ``types`` of ``msg`` as arrays, all of one length.
+    """The column fields ``types`` of ``msg`` as arrays, all of one length, in the
+    order of ``types``.
 
     Raises:
         ProtocolError: a column is missing, not bytes, or of another length.
     """
-    out, n = {}, None
+    out, n = {}, -1
     for name, dtype in types.items():
         data = msg.get(name)
-        size = dtype.itemsize
-        if type(data) is not bytes or len(data) % size or (n is not None and len(data) // size != n):
+        if type(data) is not bytes:
+            raise ProtocolError(f"bad field {name}")
+        if n < 0:
+            n = len(data) // dtype.itemsize
+        if len(data) != n * dtype.itemsize:
             raise ProtocolError(f"bad field {name}")
         out[name] = np.frombuffer(data, dtype)
-        n = len(out[name])
     return out
 
 

@@ -92,6 +92,7 @@ class QTable:
         self.free_entries = np.zeros(pool, np.int32)
         self.entries = np.zeros(slots, np.int64)
         """Per slot, the (state, action) values updated at least once."""
+        self._arrays: tuple[np.ndarray, ...] = ()
 
     @property
     def capacity(self) -> int:
@@ -124,12 +125,16 @@ class QTable:
         if size == len(self.index) and cells + n <= size // 2:
             return
         self.index = np.full(size, EMPTY, np.int32)
+        self._arrays = ()
         self.counts[CELLS] = rehash(self.index, self.keys, self.owner, rows)
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         """The arrays the compiled rules take, in :class:`Arrays` order, as a plain tuple:
-        numba takes a call's arguments apart in half the time when it is not a NamedTuple."""
-        return tuple(getattr(self, name) for name in Arrays._fields)
+        numba takes a call's arguments apart in half the time when it is not a NamedTuple.
+        Built again only when the index is replaced: the others grow in place."""
+        if not self._arrays:
+            self._arrays = tuple(getattr(self, name) for name in Arrays._fields)
+        return self._arrays
 
     def rows_of(self, slot: int) -> np.ndarray:
         """The rows a slot owns, in row order."""

@@ -22,7 +22,6 @@ from moomdp.core.protocol import (
     ACTION_COLUMNS,
     STATE_COLUMNS,
     ProtocolError,
-    column_bytes,
     columns,
     decode,
     encode,
@@ -109,6 +108,9 @@ class AgentNode(Participant):
         self.agents = [self._agent(config, a) for a in config.algorithms]
         self.first, self.period = config.first_trial, config.trials  # trials of each algorithm
         self.trials = {t: self._place(t) for t in config.trial_numbers}
+        # per-tick buffers, kept while the number of entries stays the same
+        self.every = np.arange(0)
+        self.answers: tuple[np.ndarray, np.ndarray] | None = None
 
     def _agent(self, config: RunConfig, algorithm: str) -> TrialAgent:
         """This agent's learners of ``algorithm``."""
@@ -166,30 +168,38 @@ class AgentNode(Participant):
                 return
             if tick <= self.last_tick:
                 raise ProtocolError("stale tick")
-            e = columns(msg, STATE_COLUMNS)
+            e = columns(msg, STATE_COLUMNS)  # in Entries' order
             n = len(e["trial"])
-            entries = Entries(
-                e["trial"], e["episode"], e["step"], e["evaluation"], e["reward"], e["done"],
-                objects(self.codec, self.codec.arrays(msg.get("objects"), n)),
-            )  # fmt: skip
+            entries = Entries(*e.values(), objects(self.codec, self.codec.arrays(msg.get("objects"), n)))
             parts = self._parts(entries.trials)
             joint = [self._joint(msg, len(mine)) if agent.observes_joint else None for agent, mine in parts]
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
             return
-        actions, sizes = np.empty(n, np.uint8), np.empty(n, np.uint32)
-        fault = self._learn(tick, entries, parts, joint, actions, sizes)
+        actions, sizes = self._answers(n)
+        rows = [agent.capacity for agent in self.agents]
+        start = time.monotonic()
+        fault = self._learn(entries, parts, joint, actions, sizes)
+        self._report_growth(tick, rows, start)
         if fault:
             self.rejections.add(key, fault)
             return
         self.last_tick = tick
-        reply = column_bytes(ACTION_COLUMNS, actions=actions, entries=sizes)
-        self.last_reply = encode("action", self.keys.run_id, agent=self.ident, tick=tick, **reply)
+        self.last_reply = encode(
+            "action", self.keys.run_id, agent=self.ident, tick=tick, actions=actions.tobytes(),
+            entries=sizes.tobytes(),
+        )  # fmt: skip
         self.bus.publish(self.action_key, self.last_reply)
+
+    def _answers(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The buffers a tick of ``n`` entries answers in (ACTION_COLUMNS' types), kept
+        from tick to tick: the answer copies them into its message."""
+        if self.answers is None or len(self.answers[0]) != n:
+            self.answers = np.empty(n, ACTION_COLUMNS["actions"]), np.empty(n, ACTION_COLUMNS["entries"])
+        return self.answers
 
     def _learn(
         self,
-        tick: int,
         entries: Entries,
         parts: list[tuple[TrialAgent, np.ndarray]],
         joint: list[np.ndarray | None],
@@ -200,27 +210,25 @@ class AgentNode(Participant):
         ``sizes``; returns "", or the fault of a tick that changed nothing."""
         if len(parts) == 1:  # check and learn in one call: each call has a fixed cost
             ((agent, mine),) = parts
-            return self._timed(tick, agent, agent.observe, entries, mine, joint[0], actions, sizes)
+            return agent.observe(entries, mine, joint[0], actions, sizes)
         # every agent checks its entries before any learns: a bad tick changes nothing
         fault = next(filter(None, (agent.check(entries, mine) for agent, mine in parts)), "")
         if not fault:
             for (agent, mine), u in zip(parts, joint):
-                self._timed(tick, agent, agent.learn, entries, mine, u, actions, sizes)
+                agent.learn(entries, mine, u, actions, sizes)
         return fault
 
-    def _timed(self, tick: int, agent: TrialAgent, learn: Callable[..., Any], *args: Any) -> Any:
-        """``learn(*args)``, one of ``agent``'s, saying when its Q-tables grew and how long
-        that took; returns its result."""
-        rows, start = agent.capacity, time.monotonic()
-        result = learn(*args)
-        if agent.capacity != rows:
-            took = time.monotonic() - start
-            self.log.log(
-                logging.WARNING if took >= SLOW else logging.INFO,
-                "its %s Q-tables grew to %d rows in tick %d, which took %.1f s",
-                agent.algorithm, agent.capacity, tick, took,
-            )  # fmt: skip
-        return result
+    def _report_growth(self, tick: int, rows: list[int], start: float) -> None:
+        """Log each agent whose Q-tables grew in ``tick`` from ``rows`` rows, with how long
+        the tick took since ``start``."""
+        for agent, before in zip(self.agents, rows):
+            if agent.capacity != before:
+                took = time.monotonic() - start
+                self.log.log(
+                    logging.WARNING if took >= SLOW else logging.INFO,
+                    "its %s Q-tables grew to %d rows in tick %d, which took %.1f s",
+                    agent.algorithm, agent.capacity, tick, took,
+                )  # fmt: skip
 
     def _parts(self, trials: np.ndarray) -> list[tuple[TrialAgent, np.ndarray]]:
         """Each agent (one per algorithm) with the positions of its entries in the tick.
@@ -229,7 +237,9 @@ class AgentNode(Participant):
             ProtocolError: an entry of no algorithm's trial.
         """
         if len(self.agents) == 1:  # the agent's own check tells a trial out of range
-            return [(self.agents[0], np.arange(len(trials)))]
+            if len(self.every) != len(trials):
+                self.every = np.arange(len(trials))
+            return [(self.agents[0], self.every)]
         which = (trials.astype(np.int64) - self.first) // self.period
         parts = [(agent, np.flatnonzero(which == a)) for a, agent in enumerate(self.agents)]
         if sum(len(mine) for _, mine in parts) != len(trials):
