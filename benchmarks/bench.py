@@ -13,7 +13,8 @@
    that floor and to the fan-out;
 3. environment steps per second, loopback and distributed, K = 1 and K = 70, and the
    distributed / loopback ratio: the median of rounds that alternate the two modes,
-   since a shared machine's load changes within minutes;
+   since a shared machine's load changes within minutes; and one trial's rates over
+   those of the plain-Python DOO-Q of ``plain_dooq.py``, run in the same rounds;
 4. the peak memory of every process of a distributed 5000-episode DOO-Q trial: RSS,
    and PSS and private (USS), as RSS counts every shared library page in full. The
    agents run the kernels compiled ahead of time when they are built (the line says);
@@ -39,6 +40,8 @@ import threading
 import time
 import timeit
 from pathlib import Path
+
+import plain_dooq
 
 from moomdp.app.launch import free_port, run_loopback, run_processes
 from moomdp.core import compiled
@@ -262,14 +265,14 @@ def main() -> None:
         70: RunConfig(trials=70, episodes=5 if quick else 20),
     }
     loopback(RunConfig(trials=1, episodes=2))  # loads the kernels, which the first round would pay for
-    # per K, one (loopback, distributed) pair of rates per round
-    rates = {
-        k: [
-            (loopback(c)["env_steps_per_second"], distributed(c)["env_steps_per_second"])
-            for _ in range(rounds)
-        ]
-        for k, c in configs.items()
-    }
+    # per K, one (loopback, distributed) pair of rates per round; per round, the plain script's
+    rates: dict[int, list[tuple[float, float]]] = {k: [] for k in configs}
+    plain = []
+    for _ in range(rounds):
+        for k, c in configs.items():
+            rates[k].append((loopback(c)["env_steps_per_second"], distributed(c)["env_steps_per_second"]))
+        steps, seconds = plain_dooq.run(300 if quick else 2000, seed=1)
+        plain.append(steps / seconds)
     latency = 1 / statistics.median(d for _, d in rates[1])
     print(
         f"2. distributed step latency, K = 1: {latency * 1e3:.3f} ms = {latency / floor:.1f} x the floor"
@@ -282,6 +285,12 @@ def main() -> None:
         ratio = statistics.median(d / r for r, d in runs)
         each = ", ".join(f"{d / r:.2f}" for r, d in runs)
         print(f"   {k:<3} {loop:>13,.0f}  {dist:>12,.0f}   {ratio:>6.2f} ({each})", flush=True)
+    for mode, i in (("loopback", 0), ("distributed", 1)):
+        each = [r[i] / p for r, p in zip(rates[1], plain)]
+        print(
+            f"   K = 1 {mode} / the plain script (benchmarks/plain_dooq.py, {statistics.median(plain):,.0f}"
+            f" steps/s): {statistics.median(each):.3f} ({', '.join(f'{x:.3f}' for x in each)})"
+        )
 
     peaks: dict[str, dict[str, int]] = {}
     episodes = 500 if quick else 5000

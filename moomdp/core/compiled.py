@@ -22,7 +22,6 @@ from __future__ import annotations
 import hashlib
 import importlib
 from collections.abc import Callable
-from operator import attrgetter, itemgetter
 from pathlib import Path
 from types import ModuleType
 from typing import Any, NamedTuple
@@ -65,6 +64,7 @@ EXPORTS: dict[str, Signature] = {}
 arguments, as its ``@kernel(export=...)`` declares them: the agent's entry points."""
 
 AOT_MODULE = "moomdp.learners._kernels"
+_NOTHING = object()  # what no argument is
 STALE = "older than the sources"
 _aot: ModuleType | None = None
 _decorated = False
@@ -130,50 +130,27 @@ def kernel(fn: Callable | None = None, *, inline: bool = False, export: Signatur
 
 def _checked(compiled: Callable, name: str, signature: Signature) -> Callable:
     """``compiled`` behind a check of its arguments against ``signature``: an
-    ahead-of-time kernel reads whatever memory it is given as the types it expects."""
+    ahead-of-time kernel reads whatever memory it is given as the types it expects.
+
+    An argument that is the very object that passed at its place in the last call is not
+    checked again: an array keeps its dtype, dimensions and layout for life (growing in
+    place keeps all three) and a tuple its items, so a call pays only for what is new in
+    it (a tick's entries), not for the Q-table's and the learner's arrays every tick."""
     args = signature[1]
-    grouped = tuple(isinstance(a, Group) for a in args)
-    flat = [f for a in args for f in (a.fields if isinstance(a, Group) else (a,))]
-    widths = [len(a.fields) if isinstance(a, Group) else 1 for a in args]
-    scalars = [(i, _SCALAR[np.dtype(a.dtype).kind]) for i, a in enumerate(flat) if not a.ndim]
-    arrays = [i for i, a in enumerate(flat) if a.ndim]
-    # compared in one C-level pass per call: a Python loop over 30-odd arguments cost
-    # more than the call of a kernel with no entries to work on
-    layout = attrgetter("dtype", "ndim", "flags.c_contiguous")
-    expected = [(np.dtype(flat[i].dtype), flat[i].ndim, True) for i in arrays]
-    pick = itemgetter(*arrays) if len(arrays) > 1 else lambda values: (values[arrays[0]],)
+    passed: list[Any] = [_NOTHING] * len(args)
 
     def call(*values: Any) -> Any:
-        try:
-            given = _flatten(values, grouped, widths)
-            ok = len(given) == len(flat) and list(map(layout, pick(given))) == expected
-        except (AttributeError, TypeError):  # not an array, or not a tuple, where one is expected
-            ok, given = False, values
-        if not ok or not all(isinstance(given[i], kind) for i, kind in scalars):
-            raise TypeError(f"{name}: {_mismatch(values, args) or 'bad arguments'}")
+        if len(values) != len(args):
+            raise TypeError(f"{name}: takes {len(args)} arguments, not {len(values)}")
+        for i, value in enumerate(values):
+            if value is not passed[i]:
+                if not _fits(value, args[i]):
+                    raise TypeError(f"{name}: {_mismatch(values, args)}")
+                passed[i] = value
         return compiled(*values)
 
     call.__name__ = call.__qualname__ = name
     return call
-
-
-def _flatten(values: tuple, grouped: tuple[bool, ...], widths: list[int]) -> list:
-    """The arguments with each tuple argument's fields in its place.
-
-    Raises:
-        TypeError: the wrong number of arguments, or a tuple argument of the wrong size.
-    """
-    if len(values) != len(grouped):
-        raise TypeError
-    flat: list = []
-    for value, is_group, width in zip(values, grouped, widths):
-        if is_group:
-            if not isinstance(value, tuple) or len(value) != width:
-                raise TypeError
-            flat.extend(value)
-        else:
-            flat.append(value)
-    return flat
 
 
 def _mismatch(values: tuple, args: tuple[Arg | Group, ...]) -> str:
@@ -192,7 +169,10 @@ def _mismatch(values: tuple, args: tuple[Arg | Group, ...]) -> str:
     return ""
 
 
-def _fits(value: Any, arg: Arg) -> bool:
+def _fits(value: Any, arg: Arg | Group) -> bool:
+    if isinstance(arg, Group):
+        fields = arg.fields
+        return isinstance(value, tuple) and len(value) == len(fields) and all(map(_fits, value, fields))
     if not arg.ndim:
         return isinstance(value, _SCALAR[np.dtype(arg.dtype).kind])
     return (
