@@ -22,7 +22,9 @@ Observations are ``MultiDiscrete`` arrays of object codes (:mod:`moomdp.core.cod
 ``observation="objects"`` (the default) gives every agent every object, class after
 class in the domain's order, which is what a state message carries;
 ``observation="kappa"`` gives each agent its κ(s, z), its own object first, then the
-others with the abstracted classes sorted, which is what DOO-Q learns over.
+others with the abstracted classes sorted, which is what DOO-Q learns over; in a
+partially observable domain (Predator-Prey) that is what the agent sees: 0 for its own
+object, then what it sees of each other one, the abstracted classes by rank.
 ``state()`` is the objects array. Episodes are truncated after ``max_cycles`` steps.
 """
 
@@ -36,6 +38,7 @@ import numpy as np
 
 from moomdp import domains
 from moomdp.core.config import RunConfig
+from moomdp.core.domain import RANK_SHIFT, SIGHT_SEEN
 from moomdp.core.formalism import abstract_state
 from moomdp.core.seeding import generator
 
@@ -91,11 +94,18 @@ class MoomdpParallelEnv(ParallelEnv):
         if self.observation == "objects":
             return self.state_space
         me = self._by_id[agent]
-        counts = [self._sizes[me.cls]]
-        for name in self._classes:
+        partial = self.domain.partial
+        seen = self._sight(agent) & SIGHT_SEEN
+        counts = [1 if partial else self._sizes[me.cls]]
+        for c, name in enumerate(self._classes):
             n = self.codec.counts[name] - (name == me.cls)
-            counts += [self._sizes[name]] * n
+            counts += [int(seen[c].max()) + 1 if partial else self._sizes[name]] * n
         return spaces.MultiDiscrete(counts)
+
+    @functools.cache  # noqa: B019
+    def _sight(self, agent: str) -> np.ndarray:
+        """The domain's sight table for ``agent`` (empty unless it is partial)."""
+        return self.domain.sight_table(self._by_id[agent], self.codec)
 
     @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Discrete:
@@ -135,10 +145,20 @@ class MoomdpParallelEnv(ParallelEnv):
             flat = self._flat(codes)
             return {a: flat.copy() for a in self.agents}
         out = {}
-        abstracted = self.domain.abstracted
+        abstracted, ties_by_id = self.domain.abstracted, self.domain.ties_by_id
         for a in self.agents:
             me = self._by_id[a]
-            out[a] = np.array(abstract_state(codes, me.cls, me.index, self._classes, abstracted), np.int64)
+            sight = None
+            if self.domain.partial:
+                table, own = self._sight(a), codes[me.cls][me.index]
+                column = {name: c for c, name in enumerate(self._classes)}
+
+                def sight(name: str, code: int, table=table, own=own, column=column) -> tuple[int, int]:
+                    packed = int(table[column[name], own, code])
+                    return packed & SIGHT_SEEN, packed >> RANK_SHIFT
+
+            key = abstract_state(codes, me.cls, me.index, self._classes, abstracted, sight, ties_by_id)
+            out[a] = np.array(key, np.int64)
         return out
 
     def _flat(self, codes: dict[str, list[int]]) -> np.ndarray:

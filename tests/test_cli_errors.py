@@ -15,7 +15,7 @@ def test_unknown_domain_or_domain_parameter_value():
     )
     done = moomdp("run", "--loopback", "--domain", "nope")
     assert one_line_error(done, done.stderr) == (
-        "moomdp run: error: unknown domain 'nope' (registered: climbing, goldmine, pursuit)"
+        "moomdp run: error: unknown domain 'nope' (registered: climbing, goldmine, predator-prey, pursuit)"
     )
     done = moomdp("run", "--loopback", "--domain-arg", "grid")
     assert one_line_error(done, done.stderr) == "moomdp run: error: --domain-arg 'grid' is not KEY=VALUE"

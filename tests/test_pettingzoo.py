@@ -22,6 +22,7 @@ CASES = [
     ("goldmine", {"observation": "kappa", "preset": "bracis2016"}),
     ("climbing", {}),
     ("pursuit", {"observation": "kappa", "preys": 2}),
+    ("predator-prey", {"observation": "kappa", "preset": "tcyb2018"}),
 ]
 
 
@@ -34,7 +35,7 @@ def test_pettingzoos_own_checkers_pass(domain, kwargs):
         api_test(env(domain, **kwargs), num_cycles=200)
 
 
-@pytest.mark.parametrize("domain", ["goldmine", "pursuit"])
+@pytest.mark.parametrize("domain", ["goldmine", "pursuit", "predator-prey"])
 def test_the_same_seed_and_actions_give_the_env_servers_trajectory(domain):
     """Trial 3 of a run with seed 9, two episodes: every state, reward and end."""
     config = RunConfig(domain=domain, seed=9, trials=4)
@@ -64,12 +65,16 @@ def _objects(servers, slot):
     return np.concatenate([a[slot].astype(np.int64) for a in servers.objects.values()])
 
 
-def test_the_kappa_observation_is_the_key_a_dooq_agent_learns_over():
-    zoo = parallel_env("goldmine", observation="kappa")
-    config = RunConfig()
+@pytest.mark.parametrize(
+    ("domain", "params"),
+    [("goldmine", {}), ("predator-prey", {"preset": "clean"}), ("predator-prey", {"preset": "tcyb2018"})],
+)
+def test_the_kappa_observation_is_the_key_a_dooq_agent_learns_over(domain, params):
+    zoo = parallel_env(domain, observation="kappa", **params)
+    config = RunConfig(domain=domain, domain_args=params)
     agents = {a: LearningAgent(config, a) for a in config.agent_ids}
     obs, _ = zoo.reset(seed=1)
-    for _ in range(30):
+    for _ in range(60):
         codes = zoo.codec.code(zoo._state)
         for agent, seen in obs.items():
             assert tuple(seen.tolist()) == agents[agent].key(codes)

@@ -10,6 +10,15 @@ from pathlib import Path
 from moomdp.core.algorithms import ALGORITHMS, SHARE_NODES
 from moomdp.core.config import ConfigError, RunConfig
 
+
+def boolean(text: str) -> bool:
+    """A true-or-false flag's value: true or false (any case), 1 or 0."""
+    value = {"true": True, "1": True, "false": False, "0": False}.get(text.lower())
+    if value is None:
+        raise argparse.ArgumentTypeError(f"{text!r} is not true or false")
+    return value
+
+
 EXPERIMENT_FLAGS = {
     # flag: (RunConfig field, type, help)
     "--run-id": ("run_id", str, "names the run's keys moomdp/<run-id>/**"),
@@ -21,7 +30,14 @@ EXPERIMENT_FLAGS = {
     ),
     "--trials": ("trials", int, "independent trials"),
     "--episodes": ("episodes", int, "learning episodes per trial"),
-    "--eval-every": ("eval_every", int, "a greedy evaluation episode after every N learning episodes"),
+    "--eval-every": ("eval_every", int, "an evaluation after every N learning episodes"),
+    "--eval-episodes": ("eval_episodes", int, "greedy episodes per evaluation (results.csv: their means)"),
+    "--eval-starts": (
+        "eval_starts",
+        int,
+        "evaluation episodes from N fixed starts, the same in every trial (0: drawn as learning ones)",
+    ),
+    "--eval-at-start": ("eval_at_start", boolean, "true: evaluate before the first learning episode too"),
     "--eval-cap": ("eval_cap", int, "step cap of an evaluation episode"),
     "--learn-cap": ("learn_cap", int, "step cap of a learning episode (0: none)"),
     "--seed": ("seed", int, "run seed"),

@@ -34,6 +34,8 @@ MAX_EPISODES = 10**9
 U32 = 2**32
 """Trial, episode and step numbers, and step caps, travel as 32-bit unsigned integers."""
 MAX_SEED = 2**63 - 1
+MAX_STARTS = 100_000
+"""Fixed evaluation starts: every env server holds them all."""
 
 
 class ConfigError(ValueError):
@@ -59,7 +61,16 @@ class RunConfig:
     episodes: int = 300
     """Learning episodes per trial."""
     eval_every: int = 100
-    """A greedy evaluation episode after every this many learning episodes."""
+    """An evaluation after every this many learning episodes."""
+    eval_episodes: int = 1
+    """Greedy episodes per evaluation; results.csv has their means, one row per evaluation."""
+    eval_starts: int = 0
+    """0: an evaluation episode starts as a learning one does, drawn from the trial's
+    generator; N: from one of N starts drawn once from the run's seed, the same for every
+    trial and algorithm (an evaluation's j-th episode from start j mod N, its objects
+    shuffled within each class by a generator of the trial and episode)."""
+    eval_at_start: bool = False
+    """Evaluate once more before the first learning episode."""
     eval_cap: int = 500
     """Step cap of an evaluation episode."""
     learn_cap: int = 0
@@ -84,6 +95,7 @@ class RunConfig:
     """Exploration rate of learning episodes."""
 
     def __post_init__(self) -> None:
+        evaluations = self.episodes // max(self.eval_every, 1) + self.eval_at_start
         checks = [
             (RUN_ID.match(self.run_id) is not None, "run id must be 1-64 of A-Z a-z 0-9 _ -"),
             (
@@ -104,6 +116,15 @@ class RunConfig:
             ),
             (1 <= self.episodes <= MAX_EPISODES, f"episodes must be between 1 and {MAX_EPISODES:,}"),
             (self.eval_every >= 1, "eval-every must be at least 1"),
+            (
+                1 <= self.eval_episodes <= MAX_EPISODES,
+                f"eval-episodes must be between 1 and {MAX_EPISODES:,}",
+            ),
+            (0 <= self.eval_starts <= MAX_STARTS, f"eval-starts must be between 0 and {MAX_STARTS:,}"),
+            (
+                self.episodes + evaluations * self.eval_episodes < U32,
+                f"a trial's episodes must stay below {U32:,}",
+            ),
             (1 <= self.eval_cap < U32, f"eval-cap must be between 1 and {U32 - 1:,}"),
             (0 <= self.learn_cap < U32, f"learn-cap must be between 0 and {U32 - 1:,}"),
             (0 <= self.seed <= MAX_SEED, f"seed must be between 0 and {MAX_SEED} (2**63 - 1)"),
@@ -204,7 +225,8 @@ class RunConfig:
         if unknown:
             raise ConfigError(f"unknown configuration fields: {', '.join(sorted(map(str, unknown)))}")
         for name, value in data.items():
-            want = {"str": str, "int": int, "float": (int, float), "dict[str, Any]": dict}[fields[name].type]
-            if not isinstance(value, want) or isinstance(value, bool):
+            kind = fields[name].type
+            want = {"str": str, "int": int, "float": (int, float), "bool": bool, "dict[str, Any]": dict}[kind]
+            if not isinstance(value, want) or (isinstance(value, bool) and kind != "bool"):
                 raise ConfigError(f"configuration field {name} has the wrong type")
         return cls(**data)

@@ -36,6 +36,14 @@ The contract
         Whether the episode ends in ``state``.
     ``render(state)``
         The state as text rows, for ``moomdp watch``.
+    ``partial`` and ``sight(agent, own, cls, other)`` (optional)
+        Partial observability. With ``partial`` set, an agent does not see its own
+        object's values nor the other objects as they are, but each other object as
+        ``sight`` returns it from its own object's values ``own``: (what it sees, an
+        int in [0, 2**15), one value for every object it cannot see; the object's
+        rank, an int in [0, 2**15)). κ's multisets then list their objects by rank
+        (nearest first, say), those of equal rank by what is seen, or in id order
+        with ``ties_by_id``. A class outside z lists what is seen in id order.
     ``coded(codec)`` (optional)
         A compiled transition over coded states (:class:`CodedDynamics`), the fast path
         of the env server. None (the default) runs ``step`` on decoded states: slower,
@@ -69,6 +77,8 @@ from moomdp.core.formalism import ObjectClass, State
 
 DOES_NOT_ACT = -1
 """An agent's entry in a coded joint action when it does not act this step."""
+RANK_SHIFT, SIGHT_SEEN = 16, 0xFFFF
+"""A sight table's entry is ``rank << RANK_SHIFT | seen``; ``SIGHT_SEEN`` masks what is seen."""
 
 
 @dataclass(frozen=True)
@@ -114,6 +124,10 @@ class Domain(ABC):
     counts: Mapping[str, int]
     agents: tuple[Agent, ...]
     abstracted: frozenset[str]
+    partial: ClassVar[bool] = False
+    """Whether agents see the other objects through :meth:`sight` only."""
+    ties_by_id: bool = False
+    """With ``partial``: whether κ's multisets keep objects of equal rank in id order."""
 
     def __init__(self, params: Any, gamma: float) -> None:
         self.params, self.gamma = params, gamma
@@ -133,6 +147,33 @@ class Domain(ABC):
     def render(self, state: State) -> list[str]:
         """Text rows for ``moomdp watch``; by default each class's objects."""
         return [f"{c.name}: {state[c.name]}" for c in self.classes]
+
+    def sight(self, agent: Agent, own: Sequence[int], cls: str, other: Sequence[int]) -> tuple[int, int]:
+        """With ``partial``: (what ``agent`` sees, the rank) of an object of class ``cls``
+        with values ``other``, its own object having the values ``own``."""
+        raise NotImplementedError(f"domain {self.name} sets partial but has no sight")
+
+    def sight_table(self, agent: Agent, codec: StateCodec) -> np.ndarray:
+        """:meth:`sight` over codes, for the agents' kernels: ``table[c, own, other]`` is
+        ``rank << 16 | seen`` for an object of the c-th class with code ``other`` seen from
+        ``agent``'s own object's code ``own``; an empty table for a domain that is not
+        ``partial``.
+
+        Raises:
+            ValueError: a sight out of range.
+        """
+        if not self.partial:
+            return np.zeros((0, 1, 1), np.int32)
+        mine = codec.values[agent.cls]
+        table = np.zeros((len(self.classes), len(mine), max(map(len, codec.values.values()))), np.int32)
+        for c, cls in enumerate(self.classes):
+            for a, own in enumerate(mine):
+                for b, other in enumerate(codec.values[cls.name]):
+                    seen, rank = self.sight(agent, own, cls.name, other)
+                    if not (0 <= seen < 2**15 and 0 <= rank < 2**15):
+                        raise ValueError(f"domain {self.name}: sight {seen, rank} is not in [0, 2**15)")
+                    table[c, a, b] = rank << RANK_SHIFT | seen
+        return table
 
     def coded(self, codec: StateCodec) -> CodedDynamics | None:
         """The compiled transition, if the domain has one."""

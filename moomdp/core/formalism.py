@@ -136,6 +136,8 @@ def abstract_state(
     agent: int,
     key_classes: Sequence[str],
     abstracted: frozenset[str],
+    sight: Callable[[str, Hashable], tuple[int, int]] | None = None,
+    ties_by_id: bool = False,
 ) -> tuple:
     """κ(s, z): agent ``agent``'s abstract state as a flat hashable key.
 
@@ -145,11 +147,22 @@ def abstract_state(
     become a multiset (sorted); objects of other classes keep their ids (their order).
     With ``abstracted`` empty this is the full concrete state, seen from the agent.
     Every class has a fixed object count, so the flat key is unambiguous.
+
+    Under partial observability, ``sight(cls, obj)`` gives (what the agent sees of an
+    object of class ``cls``, its rank): the agent's own object reads 0, every other
+    object what is seen of it, and a multiset is sorted by rank, then by what is seen,
+    or keeps equal ranks in id order with ``ties_by_id`` (see ``Domain.sight``).
     """
-    key = [state[agent_class][agent]]
+    key = [0 if sight else state[agent_class][agent]]
     for name in key_classes:
         objs = state[name]
         if name == agent_class:
             objs = [*objs[:agent], *objs[agent + 1 :]]
-        key += sorted(objs) if name in abstracted else objs
+        if sight is None:
+            key += sorted(objs) if name in abstracted else objs
+            continue
+        seen = [sight(name, o) for o in objs]
+        if name in abstracted:
+            seen.sort(key=(lambda s: s[1]) if ties_by_id else (lambda s: (s[1], s[0])))
+        key += [s[0] for s in seen]
     return tuple(key)

@@ -31,6 +31,7 @@ BUILT_IN = (
     "moomdp.domains.goldmine:GoldmineDomain",
     "moomdp.domains.climbing:ClimbingGame",
     "moomdp.domains.pursuit:Pursuit",
+    "moomdp.domains.predator_prey:PredatorPrey",
 )
 ENTRY_POINTS = "moomdp.domains"
 _registry: dict[str, type[Domain]] = {}

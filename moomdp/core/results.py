@@ -1,4 +1,4 @@
-"""results.csv: one row per evaluation episode, and the statistics over trials."""
+"""results.csv: one row per evaluation, and the statistics over trials."""
 
 from __future__ import annotations
 
@@ -15,12 +15,13 @@ COLUMNS = ("algorithm", "trial", "episode", "steps", "return", "discounted_retur
 
 @dataclass(frozen=True, order=True)
 class Row:
-    """One evaluation episode; ``episode`` counts the learning episodes done."""
+    """One evaluation, the means over its episodes; ``episode`` counts the learning
+    episodes done."""
 
     algorithm: str
     trial: int
     episode: int
-    steps: int
+    steps: float
     ret: float
     discounted_return: float
     qtable_entries: float
@@ -32,7 +33,8 @@ def write_results(path: Path, rows: Iterable[Row]) -> None:
         out = csv.writer(f, lineterminator="\n")
         out.writerow(COLUMNS)
         for row in sorted(rows):
-            out.writerow(astuple(row))
+            steps = int(row.steps) if row.steps == int(row.steps) else row.steps  # a whole count as one
+            out.writerow((*astuple(row)[:3], steps, *astuple(row)[4:]))
 
 
 def read_results(path: Path) -> list[Row]:

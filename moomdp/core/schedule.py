@@ -1,5 +1,6 @@
-"""The episode sequence of a trial: learning episodes with a greedy evaluation after
-every ``eval_every`` of them."""
+"""The episode sequence of a trial: learning episodes with an evaluation of
+``eval_episodes`` greedy episodes after every ``eval_every`` of them (and one before
+the first, with ``eval_at_start``)."""
 
 from __future__ import annotations
 
@@ -19,6 +20,10 @@ class Episode:
     """Learning episodes finished before this one starts."""
     cap: int
     """Step cap, 0 for none."""
+    place: int = 0
+    """An evaluation episode's place in its evaluation, from 0 (0 for a learning one)."""
+    last: bool = False
+    """Whether this is its evaluation's last episode."""
 
 
 class TrialSchedule(Sequence[Episode]):
@@ -28,9 +33,10 @@ class TrialSchedule(Sequence[Episode]):
     """
 
     def __init__(self, config: RunConfig) -> None:
-        self.episodes, self.every = config.episodes, config.eval_every
+        self.episodes, self.every, self.per = config.episodes, config.eval_every, config.eval_episodes
         self.learn_cap, self.eval_cap = config.learn_cap, config.eval_cap
-        self.length = self.episodes + self.episodes // self.every
+        self.lead = self.per if config.eval_at_start else 0  # the evaluation before any learning
+        self.length = self.lead + self.episodes + self.episodes // self.every * self.per
 
     def __len__(self) -> int:
         return self.length
@@ -38,10 +44,16 @@ class TrialSchedule(Sequence[Episode]):
     def __getitem__(self, index: int) -> Episode:  # type: ignore[override]
         if not 0 <= index < self.length:
             raise IndexError(index)
-        block, place = divmod(index, self.every + 1)  # a block: every learning episodes, one evaluation
-        if place == self.every:
-            return Episode(True, (block + 1) * self.every, self.eval_cap)
+        if index < self.lead:
+            return self._evaluation(0, index)
+        # a block: every learning episodes, then an evaluation of per episodes
+        block, place = divmod(index - self.lead, self.every + self.per)
+        if place >= self.every:
+            return self._evaluation((block + 1) * self.every, place - self.every)
         return Episode(False, block * self.every + place, self.learn_cap)
+
+    def _evaluation(self, learned: int, place: int) -> Episode:
+        return Episode(True, learned, self.eval_cap, place, place == self.per - 1)
 
 
 def trial_schedule(config: RunConfig) -> TrialSchedule:

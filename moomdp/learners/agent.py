@@ -26,6 +26,7 @@ from moomdp.core.algorithms import ALPHA, DOOQ_RULE, roles
 from moomdp.core.codec import StateCodec
 from moomdp.core.compiled import FLOAT, INT, VOID, Group, array, kernel
 from moomdp.core.config import RunConfig
+from moomdp.core.domain import RANK_SHIFT, SIGHT_SEEN
 from moomdp.core.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
 from moomdp.core.seeding import generator, numpy_generator
 from moomdp.learners import dooq, mt19937, qlearning
@@ -37,8 +38,10 @@ from moomdp.learners.qtable import EMPTY, TABLE, QTable, add, find
 # second entry in one tick is a duplicate)
 EPISODE, STEP, PREV_ROW, PREV_ACTION, SEEN = range(5)
 # LearningAgent.layout, one row per class in key order: its first and past-last
-# columns among all the objects, and whether κ abstracts it
+# columns among all the objects, and how κ lists them: in id order, as a multiset
+# (sorted), or, under partial observability, a multiset whose equal ranks stay in id order
 START, END, ABSTRACT = range(3)
+IN_ORDER, MULTISET, TIES_BY_ID = range(3)
 # what check_entries returns for a bad entry, as (index + 1) * len(FAULTS) + fault
 FAULTS = (
     "",
@@ -101,6 +104,7 @@ ENTRIES = Group(tuple(Entries(
 SETTINGS = Group(tuple(Settings(*[INT] * 7, FLOAT, FLOAT, FLOAT)))
 _MINE, _JOINT = array("i8", readonly=True), array("u1", 2, readonly=True)
 _TRACK, _RELEASED, _LIMITS, _LAYOUT = array("i8", 2), array("b1"), array("i8"), array("i8", 2)
+_SIGHT = array("i4", 3)
 _GENERATORS = (array("u4", 2), array("i8"))  # mt19937.streams
 _ANSWERS = (array("u1"), array("u4"))  # the actions and table sizes a tick answers with
 
@@ -131,10 +135,15 @@ class TrialAgent:
         self.track = np.zeros((self.slots, 5), np.int64)
         self.released = np.zeros(self.slots, np.bool_)
         ends = np.cumsum(counts)
+        multiset = TIES_BY_ID if domain.partial and domain.ties_by_id else MULTISET
         self.layout = np.array(
-            [(end - n, end, c.name in role.abstracted) for c, n, end in zip(domain.classes, counts, ends)],
+            [
+                (end - n, end, multiset if c.name in role.abstracted else IN_ORDER)
+                for c, n, end in zip(domain.classes, counts, ends)
+            ],
             np.int64,
         ).reshape(-1, 3)
+        self.sight = domain.sight_table(domain.agents[role.agents[0]], codec)
         self.limits = np.repeat([len(codec.values[c.name]) for c in domain.classes], counts).astype(np.int64)
         self.class_of_column = np.repeat([c.name for c in domain.classes], counts).tolist()
         self.ticks = 0
@@ -217,7 +226,7 @@ class TrialAgent:
     def _kappa(self, objects: np.ndarray, i: int) -> tuple[int, ...]:
         """κ(s, z) of entry ``i`` of a tick's ``objects``."""
         key = np.empty(objects.shape[1], np.int32)
-        kappa(objects, i, self.role.view, self.layout, key)
+        kappa(objects, i, self.role.view, self.layout, self.sight, key)
         return tuple(key.tolist())
 
 
@@ -274,7 +283,7 @@ class LearningAgent(TrialAgent):
         self.table.reserve(len(mine))
         learn_entries(
             tuple(entries), mine, NO_JOINT if joint is None else joint, self.first, self.track, self.mt,
-            self.pos, self.table.arrays(), self.values, self.layout, actions, sizes,
+            self.pos, self.table.arrays(), self.values, self.layout, self.sight, actions, sizes,
         )  # fmt: skip
 
     def observe(
@@ -292,7 +301,7 @@ class LearningAgent(TrialAgent):
         fault = observe_entries(
             tuple(entries), mine, NO_JOINT if joint is None else joint, self.first, self.ticks, self.released,
             self.track, self.mt, self.pos, self.table.arrays(), self.limits, self.values, self.layout,
-            actions, sizes,
+            self.sight, actions, sizes,
         )  # fmt: skip
         return self._fault(fault, entries)
 
@@ -415,29 +424,39 @@ def _integer(value: Any) -> bool:
 
 
 @kernel(inline=True)
-def kappa(objects: np.ndarray, i: int, view: int, layout: np.ndarray, key: np.ndarray) -> None:
+def kappa(
+    objects: np.ndarray, i: int, view: int, layout: np.ndarray, sight: np.ndarray, key: np.ndarray
+) -> None:
     """κ(s, z) of entry ``i`` into ``key``: the agent's own object (column ``view``),
     then every class's objects in order without it; a class ``layout`` marks
-    abstracted is a multiset (sorted codes)."""
-    key[0] = objects[i, view]
+    abstracted is a multiset (sorted codes). With a ``sight`` table (a partially
+    observable domain's, see ``Domain.sight_table``) the agent's own object reads 0
+    and each other object what the agent sees of it, a multiset sorted by rank."""
+    own = objects[i, view]
+    partial = sight.shape[0] > 0
+    key[0] = 0 if partial else own
     j = 1
     for c in range(layout.shape[0]):
         lo = j
         for o in range(layout[c, START], layout[c, END]):
             if o != view:
-                key[j] = objects[i, o]
+                key[j] = sight[c, own, objects[i, o]] if partial else objects[i, o]
                 j += 1
-        if layout[c, ABSTRACT]:
-            _sort(key, lo, j)
+        if layout[c, ABSTRACT] != IN_ORDER:
+            _sort(key, lo, j, RANK_SHIFT if layout[c, ABSTRACT] == TIES_BY_ID else 0)
+        if partial:
+            for k in range(lo, j):
+                key[k] &= SIGHT_SEEN
 
 
 @kernel(inline=True)
-def _sort(key: np.ndarray, lo: int, hi: int) -> None:
-    """Sort ``key[lo:hi]`` in place (insertion sort: a handful of codes)."""
+def _sort(key: np.ndarray, lo: int, hi: int, shift: int) -> None:
+    """Sort ``key[lo:hi]`` in place by ``key >> shift`` (insertion sort: a handful of
+    codes; stable, so equal ones keep their order)."""
     for a in range(lo + 1, hi):
         code = key[a]
         b = a - 1
-        while b >= lo and key[b] > code:
+        while b >= lo and key[b] >> shift > code >> shift:
             key[b + 1] = key[b]
             b -= 1
         key[b + 1] = code
@@ -474,24 +493,28 @@ def check_entries(entries, mine, first, tick, released, track, limits):  # fmt: 
 
 @kernel(export=(INT, (
     ENTRIES, _MINE, _JOINT, INT, INT, _RELEASED, _TRACK, *_GENERATORS, TABLE, _LIMITS, SETTINGS, _LAYOUT,
-    *_ANSWERS,
+    _SIGHT, *_ANSWERS,
 )))  # fmt: skip
 def observe_entries(
-    entries, mine, joint, first, tick, released, track, mt, pos, table, limits, settings, layout,
+    entries, mine, joint, first, tick, released, track, mt, pos, table, limits, settings, layout, sight,
     actions, sizes,
 ):  # fmt: skip
     """:func:`check_entries`, then :func:`learn_entries` if it passed; see
     :meth:`LearningAgent.observe`."""
     fault = check_entries(entries, mine, first, tick, released, track, limits)
     if fault == 0:
-        learn_entries(entries, mine, joint, first, track, mt, pos, table, settings, layout, actions, sizes)
+        learn_entries(
+            entries, mine, joint, first, track, mt, pos, table, settings, layout, sight, actions, sizes
+        )
     return fault
 
 
 @kernel(export=(VOID, (
-    ENTRIES, _MINE, _JOINT, INT, _TRACK, *_GENERATORS, TABLE, SETTINGS, _LAYOUT, *_ANSWERS,
+    ENTRIES, _MINE, _JOINT, INT, _TRACK, *_GENERATORS, TABLE, SETTINGS, _LAYOUT, _SIGHT, *_ANSWERS,
 )))  # fmt: skip
-def learn_entries(entries, mine, joint, first, track, mt, pos, table, settings, layout, actions, sizes):
+def learn_entries(
+    entries, mine, joint, first, track, mt, pos, table, settings, layout, sight, actions, sizes
+):  # fmt: skip
     """See :meth:`LearningAgent.learn`; ``joint[j]`` belongs to entry ``mine[j]``."""
     trials, episode, step, evaluation, reward, done, objects = entries
     keys, owner, q, best, policy, index, counts, free, filled, head, links, values, free_entries = table
@@ -500,7 +523,7 @@ def learn_entries(entries, mine, joint, first, track, mt, pos, table, settings, 
     for j in range(len(mine)):
         i = mine[j]
         s = np.int64(trials[i]) - first
-        kappa(objects, i, view, layout, key)
+        kappa(objects, i, view, layout, sight, key)
         learning = evaluation[i] == 0
         if step[i] == 0:
             track[s, PREV_ROW] = EMPTY

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from moomdp.core.config import RunConfig
+from moomdp.core.evaluation_starts import EvaluationStarts
 from moomdp.core.protocol import (
     ACTION_COLUMNS,
     RUNNING,
@@ -28,6 +29,7 @@ from moomdp.core.protocol import (
     field,
     int_row,
 )
+from moomdp.core.schedule import trial_schedule
 from moomdp.runtime.bus import Bus
 from moomdp.runtime.component import Participant, RunError
 from moomdp.runtime.episode import ACTION_FAULTS, Environments, action_fault, joint_actions
@@ -66,9 +68,9 @@ class EnvServer(Participant):
     def __init__(self, bus: Bus, run_id: str, timeout: float = 30.0, state_dir: Path | None = None) -> None:
         super().__init__(bus, run_id, timeout, state_dir)
         self.active: dict[int, int] = {}  # trial -> slot, of an episode in flight or ending
-        # trial -> its next episode (episode, evaluation, cap), started the moment the
+        # trial -> its next episode (episode, evaluation, cap, place), started the moment the
         # one in flight ends, without waiting for the orchestrator
-        self.queued: dict[int, tuple[int, bool, int]] = {}
+        self.queued: dict[int, tuple[int, bool, int, int]] = {}
         self.tick_no = 0
         self.in_tick = np.zeros(0, np.int64)  # the slots sent in this tick, in entry order
         self.replies: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # agent -> (actions, entries)
@@ -90,8 +92,10 @@ class EnvServer(Participant):
         self.action_range = {r.id: r.n_actions for r in config.roles}
         self.publish_joint = any(r.observes_joint for r in config.roles)
         self.observes_joint = config.observes_joint  # per slot
+        starts = EvaluationStarts(domain, config.seed, config.eval_starts) if config.eval_starts else None
+        self.schedule = trial_schedule(config)
         self.envs = Environments(
-            domain, config.gamma, config.seed, config.first_trial, config.slots, config.trials
+            domain, config.gamma, config.seed, config.first_trial, config.slots, config.trials, starts
         )
         # node a's action u is action agent_move[a, u] of agent agent_of[a, u]
         width = max(r.n_actions for r in config.roles)
@@ -129,7 +133,7 @@ class EnvServer(Participant):
             for trial, episode, evaluation, cap in commands:
                 if trial not in self.config.trial_numbers or trial in self.released:
                     raise ProtocolError("unknown or finished trial")
-                if evaluation not in (0, 1) or cap < 0:
+                if evaluation not in (0, 1) or cap < 0 or episode >= len(self.schedule):
                     raise ProtocolError("bad episode command")
                 if trial not in last:
                     given = self.envs.episode[trial - self.config.first_trial] if trial in self.trials else -1
@@ -145,10 +149,11 @@ class EnvServer(Participant):
         for trial, episode, evaluation, cap in commands:
             if trial not in self.trials:
                 self.trials[trial] = self.new_trial(trial)
+            start = (episode, bool(evaluation), cap, self.schedule[episode].place)
             if trial in self.active:
-                self.queued[trial] = (episode, bool(evaluation), cap)
+                self.queued[trial] = start
             else:
-                self.envs.start(self.trials[trial].slot, episode, bool(evaluation), cap)
+                self.envs.start(self.trials[trial].slot, *start)
                 self.active[trial] = self.trials[trial].slot
         if not len(self.in_tick):
             self._publish_tick()

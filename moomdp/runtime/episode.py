@@ -10,6 +10,7 @@ import numpy as np
 
 from moomdp.core.compiled import kernel
 from moomdp.core.domain import DOES_NOT_ACT, Domain
+from moomdp.core.evaluation_starts import EvaluationStarts
 from moomdp.core.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
 from moomdp.core.seeding import generator
 
@@ -22,12 +23,25 @@ class Environments:
     episode's start and whatever the domain draws while it runs (nature's moves, rules
     with probability below 1), so the states depend only on the episode sequence.
 
+    With ``starts``, an evaluation episode starts from one of those fixed starts
+    instead, and the trial's generator draws nothing for it.
+
     The transition is the domain's compiled one when it has one, else its ``step`` on
     the decoded state of each trial.
     """
 
-    def __init__(self, domain: Domain, gamma: float, seed: int, first: int, slots: int, period: int) -> None:
+    def __init__(
+        self,
+        domain: Domain,
+        gamma: float,
+        seed: int,
+        first: int,
+        slots: int,
+        period: int,
+        starts: EvaluationStarts | None = None,
+    ) -> None:
         self.domain, self.gamma, self.seed, self.first, self.period = domain, gamma, seed, first, period
+        self.starts = starts
         self.codec = codec = domain.codec()
         self.dynamics = domain.coded(codec)
         self.rngs: list[random.Random | None] = [None] * slots
@@ -56,13 +70,17 @@ class Environments:
         self.base[slot] = self.domain.base_state(rng)
         self.episode[slot], self.done[slot] = -1, TERMINAL
 
-    def start(self, slot: int, episode: int, evaluation: bool, cap: int) -> None:
-        """Begin episode ``episode`` of trial ``slot`` (cap 0: no step cap)."""
+    def start(self, slot: int, episode: int, evaluation: bool, cap: int, place: int = 0) -> None:
+        """Begin episode ``episode`` of trial ``slot`` (cap 0: no step cap), the
+        ``place``-th episode of its evaluation if it is one."""
         if episode != self.episode[slot] + 1 or self.done[slot] == RUNNING:
             raise ValueError(
                 f"trial {self.first + slot}: episode {episode} does not follow {self.episode[slot]}"
             )
-        self._store(slot, self.domain.episode_start(self.base[slot], self.rngs[slot]))
+        if evaluation and self.starts is not None:
+            self._store(slot, self.starts.start(self.first + slot % self.period, episode, place))
+        else:
+            self._store(slot, self.domain.episode_start(self.base[slot], self.rngs[slot]))
         self.episode[slot], self.evaluation[slot], self.cap[slot] = episode, evaluation, cap
         self.step[slot] = 0
         self.reward[slot] = self.ret[slot] = self.discounted[slot] = 0.0
