@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from moomdp.core import mt19937
+from moomdp.core.algorithms import QUIRKS
 from moomdp.core.config import RUN_ID
 from moomdp.core.domain import DOES_NOT_ACT, Domain
 from moomdp.core.formalism import State
@@ -38,7 +40,7 @@ def check_domain(domain: Domain, transitions: int = 2000, seed: int = 0) -> int:
     (the same draws give the same states, rewards and ends); rewards finite and not
     negative; ``terminal`` a bool that ignores who the abstracted objects are; a
     deterministic step that ignores it too; and, if the domain has a compiled
-    transition, that it matches ``step`` on every transition.
+    transition, that it matches ``step`` on every transition, draws included.
 
     Raises:
         DomainCheckError: the first check that fails.
@@ -58,7 +60,7 @@ def check_domain(domain: Domain, transitions: int = 2000, seed: int = 0) -> int:
         for _ in range(MAX_STEPS):
             joint = _joint(domain, rng)
             where = f"state {state} and joint action {joint}"
-            before, again, twin = copy.deepcopy(state), copy.deepcopy(state), _twin(rng)
+            before, again, twin, drawn = copy.deepcopy(state), copy.deepcopy(state), _twin(rng), _twin(rng)
             reward = domain.step(state, joint, rng)
             replayed = domain.step(again, joint, twin)
             if replayed != reward or again != state or twin.getstate() != rng.getstate():
@@ -75,7 +77,9 @@ def check_domain(domain: Domain, transitions: int = 2000, seed: int = 0) -> int:
                 raise DomainCheckError(f"{domain.name}: terminal returned {ends!r}, not a bool, for {state}")
             _check_symmetry(domain, before, joint, where)
             if coded is not None:
-                _check_coded(domain, codec, coded, before, joint, reward, state, bool(ends), where)
+                _check_coded(
+                    domain, codec, coded, before, joint, (drawn, rng), reward, state, bool(ends), where
+                )
             done += 1
             if ends or done >= transitions:
                 break
@@ -113,6 +117,9 @@ def _check_layout(domain: Domain) -> None:
         raise DomainCheckError(f"{name}: two agents are the same object")
     if not domain.abstracted <= set(classes):
         raise DomainCheckError(f"{name}: abstracted {set(domain.abstracted)} names a class it does not have")
+    unknown = set(domain.quirks) - set(QUIRKS)
+    if unknown:
+        raise DomainCheckError(f"{name}: quirks {sorted(unknown)} are not among {sorted(QUIRKS)}")
 
 
 def _check_state(domain: Domain, codec: Any, state: State, where: str) -> None:
@@ -199,17 +206,25 @@ def _check_coded(
     coded: Any,
     before: State,
     joint: Sequence[int | None],
+    generators: tuple[random.Random, random.Random],
     reward: float,
     after: State,
     ends: bool,
     where: str,
 ) -> None:
+    drawn, rng = generators  # the generator before step() drew, and after
     objects = {name: np.array([codes], codec.dtype[name]) for name, codes in codec.code(before).items()}
     coded_joint = np.array([[DOES_NOT_ACT if u is None else u for u in joint]], np.int64)
     rewards, terminal = np.zeros(1), np.zeros(1, np.bool_)
-    coded.step(np.zeros(1, np.int64), coded_joint, np.array([RUNNING]), objects, rewards, terminal)
+    mt, pos = mt19937.streams(1)
+    mt19937.load(mt, pos, 0, drawn.getstate())
+    coded.step(np.zeros(1, np.int64), coded_joint, np.array([RUNNING]), objects, rewards, terminal, mt, pos)
     got = codec.attributes({name: codes[0].tolist() for name, codes in objects.items()})
     got = {k: [list(o) for o in v] for k, v in got.items()}
+    if coded.draws and mt19937.state_of(mt, pos, 0) != rng.getstate():
+        raise DomainCheckError(
+            f"{domain.name}: the compiled transition draws otherwise than step() from {where}"
+        )
     if got != after or rewards[0] != reward or bool(terminal[0]) != ends:
         raise DomainCheckError(
             f"{domain.name}: the compiled transition differs from step() from {where}: "

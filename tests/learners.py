@@ -4,7 +4,7 @@ import random
 
 import numpy as np
 
-from moomdp.learners import mt19937
+from moomdp.core import mt19937
 from moomdp.learners.agent import CODE, Entries
 from moomdp.learners.qtable import EMPTY, UNSEEN
 
@@ -22,12 +22,13 @@ def stream(seed):
 
 
 def observe(agent, episode, step, evaluation, reward, done, codes, joint=None, trial=0):
-    """One entry through ``agent.observe``; returns its action."""
+    """One entry through ``agent.observe`` (``codes``: each class's, in the domain's
+    order); returns its action."""
     u4 = lambda v: np.array([v], np.uint32)  # noqa: E731
     u1 = lambda v: np.array([v], np.uint8)  # noqa: E731
     entries = Entries(
         u4(trial), u4(episode), u4(step), u1(evaluation), np.array([reward]), u1(done),
-        np.array([[*codes["miner"], *codes["gold"]]], CODE),
+        np.array([[code for cls in codes.values() for code in cls]], CODE),
     )  # fmt: skip
     actions, sizes = np.empty(1, np.uint8), np.empty(1, np.uint32)
     joint = None if joint is None else np.array([joint], np.uint8)

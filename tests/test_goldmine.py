@@ -7,6 +7,7 @@ import random
 import numpy as np
 import pytest
 
+from moomdp.core import mt19937
 from moomdp.core.codec import StateCodec
 from moomdp.core.domain import DOES_NOT_ACT
 from moomdp.core.protocol import RUNNING
@@ -183,7 +184,9 @@ def test_the_coded_step_is_the_rules_transition_by_transition(preset, miners, gr
         codes = {name: np.array([c], codec.dtype[name]) for name, c in codec.code(s).items()}
         coded_joint = np.array([[DOES_NOT_ACT if a is None else a for a in joint]])
         reward, ends = np.zeros(1), np.zeros(1, np.bool_)
-        coded.step(np.zeros(1, np.int64), coded_joint, np.array([RUNNING]), codes, reward, ends)
+        coded.step(
+            np.zeros(1, np.int64), coded_joint, np.array([RUNNING]), codes, reward, ends, *mt19937.streams(0)
+        )
         expected, events = domain.step(s, joint)
         assert {name: c[0].tolist() for name, c in codes.items()} == codec.code(s) and reward[0] == expected
         assert ends[0] == domain.is_terminal(s)

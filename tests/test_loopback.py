@@ -371,11 +371,11 @@ def test_the_env_server_takes_one_episode_ahead_at_most():
     episodes((0, 0, 0, 0), (0, 1, 0, 0), (0, 2, 0, 0))  # two ahead: refused as a whole
     assert not env.active and env.rejections.counts[("moomdp/t/episodes", "episode out of order")] == 1
     episodes((0, 0, 0, 0), (0, 1, 1, 0), (1, 0, 0, 7))
-    assert set(env.active) == {0, 1} and env.queued == {0: (1, True, 0)}
+    assert set(env.active) == {0, 1} and env.queued == {0: (1, True, 0, 0)}
     episodes((0, 2, 0, 0))  # trial 0 already has its next episode
     episodes((1, 2, 0, 0))  # trial 1's next is episode 1
     assert env.rejections.counts[("moomdp/t/episodes", "episode out of order")] == 3
-    assert env.queued == {0: (1, True, 0)}
+    assert env.queued == {0: (1, True, 0, 0)}
 
 
 @pytest.mark.parametrize("routes", [False, True])

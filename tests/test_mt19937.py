@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numba import njit
 
-from moomdp.learners import mt19937
+from moomdp.core import mt19937
 
 
 @njit

@@ -5,10 +5,15 @@ import random
 
 import pytest
 from conftest import loopback_results, moomdp
+from learners import observe, rows, stream
 
 from moomdp.core.config import RunConfig
-from moomdp.domains.predator_prey import CAPTURED, FAR, LEAVING, PredatorPrey, PredatorPreyParams
+from moomdp.core.domain import UNSEEN_RANK
+from moomdp.core.protocol import RUNNING, TERMINAL
+from moomdp.domains.predator_prey import CAPTURED, LEAVING, PredatorPrey, PredatorPreyParams
+from moomdp.learners import dooq
 from moomdp.learners.agent import LearningAgent
+from moomdp.learners.qtable import EMPTY
 from moomdp.testing import check_domain
 
 NORTH, SOUTH, WEST, EAST = range(4)
@@ -81,9 +86,9 @@ def test_a_predator_sees_offsets_within_its_window_and_nothing_else():
     me = domain.agents[0]
     assert domain.sight(me, (4, 4), "prey", (5, 6)) == (4 * 7 + 5, 1 + 4)
     assert domain.sight(me, (4, 4), "prey", (1, 1)) == (0, 18)
-    assert domain.sight(me, (4, 4), "prey", (8, 4)) == (49, FAR)  # dx = 4
-    assert domain.sight(me, (4, 4), "prey", (CAPTURED, CAPTURED)) == (49, FAR)
-    assert domain.sight(me, (4, 4), "prey", (LEAVING, LEAVING)) == (49, FAR)
+    assert domain.sight(me, (4, 4), "prey", (8, 4)) == (49, UNSEEN_RANK)  # dx = 4
+    assert domain.sight(me, (4, 4), "prey", (CAPTURED, CAPTURED)) == (49, UNSEEN_RANK)
+    assert domain.sight(me, (4, 4), "prey", (LEAVING, LEAVING)) == (49, UNSEEN_RANK)
 
 
 def kappa(preset: str, algorithm: str, predators: list, preys: list) -> tuple[int, ...]:
@@ -120,3 +125,97 @@ def test_it_runs_as_processes_as_in_loopback(tmp_path_factory, tmp_path):
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "results.csv").read_text() == expected
     assert len(expected.splitlines()) == 1 + 2 * 2 * 3  # two algorithms, two trials, three evaluations
+
+
+# The learners as the authors' code ran them (the tcyb2018 preset's quirks)
+
+S1 = 0
+
+
+def test_the_cache_on_prior_tie_rule_by_hand():
+    q, best, policy = rows(1, 4)
+    update = dooq.update_on_prior_tie
+    assert update(q, best, policy, S1, 0, 1.0, True) == 1  # a first visit only sets the entry
+    assert q[S1].tolist() == [1.0, -1, -1, -1] and best[S1] == 1.0 and policy[S1] == EMPTY
+    assert update(q, best, policy, S1, 0, 2.0, True) == 0  # raised, no tie before it: cleared
+    assert q[S1, 0] == 2.0 and policy[S1] == EMPTY
+    update(q, best, policy, S1, 1, 2.0, True)
+    update(q, best, policy, S1, 2, 0.5, True)
+    update(q, best, policy, S1, 2, 1.0, True)  # raised below two tied maxima: pi(s1) is that action
+    assert q[S1].tolist() == [2.0, 2.0, 1.0, -1] and policy[S1] == 2
+    update(q, best, policy, S1, 0, 1.5, True)  # lower: nothing changes
+    assert q[S1, 0] == 2.0 and policy[S1] == 2
+    assert update(q, best, policy, S1, 3, 0.0, False) == 1 and q[S1, 3] == 0.0  # stored at 0
+    mt, pos = stream(3)
+    evaluation = [dooq.act_on_cache(q, policy, S1, False, 0.0, 4, mt, pos, 0) for _ in range(20)]
+    learning = [dooq.act_on_cache(q, policy, S1, True, 0.0, 4, mt, pos, 0) for _ in range(40)]
+    assert evaluation == [2] * 20  # the cache, where set, in evaluations only
+    assert set(learning) == {0, 1}  # learning: an argmax of Q, ties drawn at random
+
+
+def agent_and_codes(preset: str, algorithm: str, agent: str = "predator-0", epsilon: float = 0.1):
+    config = RunConfig(
+        domain="predator-prey", algorithm=algorithm, domain_args={"preset": preset}, epsilon=epsilon
+    )
+    learner = LearningAgent(config, agent, algorithm)
+    return (
+        config,
+        learner,
+        lambda predators, preys: learner.codec.code({"predator": predators, "prey": preys}),
+    )
+
+
+def test_a_first_visit_takes_the_reward_alone():
+    config, agent, codes = agent_and_codes("tcyb2018", "dooq")
+    preys = [[9, 9], [5, 6]]
+    states = [codes([[4, 4], [0, 0], [0, 9]], preys), codes([[4, 5], [0, 0], [0, 9]], preys)]
+    q: dict = {}  # the rule by hand: a new entry is r; a known one max(Q, r + gamma max Q(s'))
+
+    def step(episode, k, reward, done, state):
+        action = observe(agent, episode, k, False, reward, done, states[state])
+        if k > 0:
+            seen = [v for (s, _), v in q.items() if s == state and done != TERMINAL]
+            bootstrap = config.gamma * max(seen) if seen else 0.0
+            q[step.last] = max(q[step.last], reward + bootstrap) if step.last in q else reward
+        step.last = (state, action)
+
+    for episode in range(12):  # s0 -> s1 -> end, rewarded at the end
+        step(episode, 0, 0.0, RUNNING, 0)
+        step(episode, 1, 0.0, RUNNING, 1)
+        step(episode, 2, 1.0, TERMINAL, 0)
+    assert any(v == config.gamma for (s, _), v in q.items() if s == 0)  # bootstrapped on a later visit
+    for (state, action), value in q.items():
+        assert agent.value(0, agent.key(states[state]), action) == value, (state, action)
+
+
+@pytest.mark.parametrize(("preset", "alike"), [("clean", True), ("tcyb2018", False)])
+def test_a_predator_that_sees_nothing_moves_at_random_under_tcyb2018(preset, alike):
+    _, agent, codes = agent_and_codes(preset, "dooq", epsilon=0.0)
+    blind = codes([[0, 0], [9, 9], [9, 0]], [[9, 5], [5, 9]])
+    learned = observe(agent, 0, 0, False, 0.0, RUNNING, blind)
+    observe(agent, 0, 1, False, 1.0, TERMINAL, blind)
+    assert agent.value(0, agent.key(blind), learned) == 1.0
+    greedy = [observe(agent, 1, k, True, 0.0, RUNNING, blind) for k in range(30)]
+    assert (greedy == [learned] * 30) == alike
+
+
+def test_maql_under_tcyb2018_learns_for_the_first_predator_only():
+    joint = [3, 2, 1]  # north... as agent 0, 1, 2 moved: index (3 * 4 + 2) * 4 + 1 = 57
+    state = [[[4, 4], [5, 5], [3, 3]], [[4, 6], [9, 9]]]
+    for agent_id, keyed, random_moves in (("predator-0", 57, False), ("predator-1", 57 % 16, True)):
+        _, agent, codes = agent_and_codes("tcyb2018", "maql", agent_id, epsilon=0.0)
+        s = codes(*state)
+        observe(agent, 0, 0, False, 0.0, RUNNING, s, joint=[0, 0, 0])
+        observe(agent, 0, 1, False, 1.0, TERMINAL, s, joint=joint)
+        row = agent.table.row_values(agent.table.lookup(0, agent.key(s)))
+        assert [a for a, v in enumerate(row) if v >= 0] == [keyed]
+        greedy = {observe(agent, 1, k, True, 0.0, RUNNING, s, joint=joint) for k in range(30)}
+        assert (len(greedy) > 1) == random_moves  # predator 0 plays its part of the best joint action
+
+
+def test_dql_under_tcyb2018_lists_the_predators_it_sees_first():
+    # from (4, 4): predator 1 at (9, 9) is unseen, predator 2 at (5, 4) seen (31); the
+    # preys stay in id order with the unseen one in place
+    predators, preys = [[4, 4], [9, 9], [5, 4]], [[0, 0], [4, 3]]
+    assert kappa("clean", "dql", predators, preys) == (0, 49, 31, 49, 23)
+    assert kappa("tcyb2018", "dql", predators, preys) == (0, 31, 49, 49, 23)

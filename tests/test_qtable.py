@@ -4,7 +4,8 @@ import random
 
 import numpy as np
 
-from moomdp.learners import mt19937, qlearning
+from moomdp.core import mt19937
+from moomdp.learners import qlearning
 from moomdp.learners.qtable import EMPTY, ENTRIES, FREE_ENTRIES, QTable, add
 
 

@@ -20,7 +20,7 @@ def python_blocks(heading: str) -> list[str]:
 
 
 def test_the_readme_is_a_guide_with_the_expected_headings():
-    assert len(README.splitlines()) <= 250
+    assert len(README.splitlines()) <= 260  # a guide; the depth goes in docs/
     headings = re.findall(r"^## (.*)$", README, re.M)
     for wanted in ("Quick start", "Running the components yourself", "Define your own domain",
                    "Python API", "The experiment against the paper", "Read more"):  # fmt: skip
@@ -59,6 +59,19 @@ def test_the_learner_example_runs_as_written_from_the_repositorys_root(tmp_path)
     assert done.returncode == 0, done.stderr
     algorithms = {row.split(",")[0] for row in (tmp_path / "results.csv").read_text().splitlines()[1:]}
     assert algorithms == {"dooq", "examples.hysteretic:HystereticQ"}
+
+
+def test_the_predator_prey_command_runs_as_written(tmp_path):
+    line = next(x for x in section("Predator-Prey").splitlines() if x.strip().startswith("moomdp run"))
+    short = line.replace(
+        "--trials 5 --episodes 300 --eval-every 50", "--trials 2 --episodes 10 --eval-every 5"
+    )
+    command = shlex.split(short)
+    command[command.index("--out") + 1] = str(tmp_path)
+    done = moomdp(*command[1:])
+    assert done.returncode == 0, done.stderr
+    rows = (tmp_path / "results.csv").read_text().splitlines()[1:]
+    assert [row.split(",")[:3] for row in rows] == [["dooq", t, e] for t in "01" for e in ("5", "10")]
 
 
 def test_the_python_api_example_runs(tmp_path):

@@ -66,6 +66,13 @@ def test_sigkill_and_restart_gives_the_results_of_a_clean_run(router, tmp_path, 
     assert (tmp_path / "out" / "results.csv").read_text() == clean_csv
 
 
+def wait_for_file(path, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        assert time.monotonic() < deadline, f"{path} was not written in {timeout} s"
+        time.sleep(0.1)
+
+
 def test_killing_the_orchestrator_while_checkpoints_are_written(router, tmp_path, clean_csv):
     # a checkpoint after every episode: the kills land in the middle of writing one
     # (parts written, manifest not yet) about as often as between two
@@ -81,6 +88,7 @@ def test_killing_the_orchestrator_while_checkpoints_are_written(router, tmp_path
         str(tmp_path / "out"),
     ]
     for delay in (4.0, 2.5):
+        wait_for_file(tmp_path / "out" / "config.json")  # on a loaded machine, starting takes a while
         time.sleep(delay)
         os.kill(procs["orchestrator"].pid, signal.SIGKILL)
         procs["orchestrator"].wait()

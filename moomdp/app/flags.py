@@ -41,6 +41,7 @@ EXPERIMENT_FLAGS = {
     "--eval-cap": ("eval_cap", int, "step cap of an evaluation episode"),
     "--learn-cap": ("learn_cap", int, "step cap of a learning episode (0: none)"),
     "--seed": ("seed", int, "run seed"),
+    "--alpha": ("alpha", float, "learning rate of the Q-learning baselines (iql, maql, saql)"),
     "--first-trial": ("first_trial", int, "number of the first trial"),
     "--domain": ("domain", str, "the registered domain (moomdp domains lists them)"),
     "--parallel-trials": ("parallel_trials", int, "trials stepped together (0: all); results do not change"),

@@ -3,12 +3,12 @@ and learns with. Everything else in the runtime is the same for all of them.
 
     dooq   one node per agent; κ with the domain's abstraction set z; DOO-Q
     dql    one node per agent; the full concrete state; DOO-Q's update and policy
-    iql    one node per agent; DOO-Q's κ; independent Q-learning (alpha 0.2) over its
-           own actions
-    maql   one node per agent; DOO-Q's κ; Q over joint actions (alpha 0.2), so the
+    iql    one node per agent; DOO-Q's κ; independent Q-learning (``RunConfig.alpha``)
+           over its own actions
+    maql   one node per agent; DOO-Q's κ; Q over joint actions (``alpha``), so the
            node also receives the joint action on ``joint``
     saql   one node moving every agent, one agent per step; agents with identities,
-           the other classes of z as multisets; Q over (agent, action) pairs (alpha 0.2)
+           the other classes of z as multisets; Q over (agent, action) pairs (``alpha``)
     MODULE:CLASS
            one node per agent; your own :class:`~moomdp.learners.learner.Learner`, given DOO-Q's
            κ and the concrete state
@@ -34,8 +34,20 @@ LEARNER = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*$")
 are like independent Q-learning's, so it shares a run with those of SHARE_NODES."""
 DOOQ_RULE = ("dooq", "dql")
 """The learners that use DOO-Q's optimistic update and policy cache; the others
-Q-learning's update with :data:`ALPHA`."""
-ALPHA = 0.2
+Q-learning's update with ``RunConfig.alpha``."""
+QUIRKS = {
+    "first-visit-reward": "a state-action's first update sets it to the reward alone, bootstrapping nothing",
+    "cache-on-prior-tie": "DOO-Q's cache: an update that raises Q(s, a) sets pi(s) to a only if two actions "
+    "tied at the row's maximum before it, else clears pi(s); greedy actions without pi(s), and every "
+    "learning episode's, are an argmax of Q with ties drawn at random",
+    "blind-moves-at-random": "DOO-Q and DQL move at random, in evaluations too, while they see nothing",
+    "maql-first-agent-learns": "MAQL: only the first agent reads its table; the others move at random, their "
+    "tables keyed by the joint action's components from their own on",
+    "own-class-unseen-last": "outside z, the other objects of the agent's own class are listed seen ones "
+    "first, in id order, then the unseen ones",
+}
+"""Departures from the paper's learners that a domain may ask for (``Domain.quirks``),
+to run as a published code did; each is a switch of the agents' kernels."""
 MAX_JOINT_ACTIONS = 3125
 """MAQL's row holds a value per joint action (q ** agents): 5 actions, up to 5 agents."""
 

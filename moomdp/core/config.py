@@ -93,6 +93,8 @@ class RunConfig:
     """Discount factor."""
     epsilon: float = 0.1
     """Exploration rate of learning episodes."""
+    alpha: float = 0.2
+    """Learning rate of the Q-learning baselines (IQL, MAQL, SAQL)."""
 
     def __post_init__(self) -> None:
         evaluations = self.episodes // max(self.eval_every, 1) + self.eval_at_start
@@ -133,6 +135,7 @@ class RunConfig:
             (self.checkpoint_every >= 0, "checkpoint-every must be non-negative"),
             (0 < self.gamma <= 1, "gamma must be in (0, 1]"),
             (0 <= self.epsilon <= 1, "epsilon must be in [0, 1]"),
+            (0 < self.alpha <= 1, "alpha must be in (0, 1]"),
         ]
         for ok, message in checks:
             if not ok:

@@ -41,9 +41,14 @@ The contract
         object's values nor the other objects as they are, but each other object as
         ``sight`` returns it from its own object's values ``own``: (what it sees, an
         int in [0, 2**15), one value for every object it cannot see; the object's
-        rank, an int in [0, 2**15)). κ's multisets then list their objects by rank
-        (nearest first, say), those of equal rank by what is seen, or in id order
-        with ``ties_by_id``. A class outside z lists what is seen in id order.
+        rank, an int in [0, 2**15), :data:`UNSEEN_RANK` for an object it cannot see). κ's
+        multisets then list their objects by rank (nearest first, say), those of
+        equal rank by what is seen, or in id order with ``ties_by_id``. A class
+        outside z lists what is seen in id order.
+    ``quirks`` (optional)
+        Departures of the learners from the paper's rules, by name
+        (:data:`moomdp.core.algorithms.QUIRKS`), for a preset that runs a domain as a
+        published code did.
     ``coded(codec)`` (optional)
         A compiled transition over coded states (:class:`CodedDynamics`), the fast path
         of the env server. None (the default) runs ``step`` on decoded states: slower,
@@ -79,6 +84,8 @@ DOES_NOT_ACT = -1
 """An agent's entry in a coded joint action when it does not act this step."""
 RANK_SHIFT, SIGHT_SEEN = 16, 0xFFFF
 """A sight table's entry is ``rank << RANK_SHIFT | seen``; ``SIGHT_SEEN`` masks what is seen."""
+UNSEEN_RANK = 2**15 - 1
+"""The rank ``Domain.sight`` gives an object the agent cannot see: after every other."""
 
 
 @dataclass(frozen=True)
@@ -95,7 +102,15 @@ class Agent:
 
 
 class CodedDynamics(Protocol):
-    """A domain's compiled transition over coded states: the env server's fast path."""
+    """A domain's compiled transition over coded states: the env server's fast path.
+
+    One that draws (nature's moves, rules with probability below 1) sets ``draws`` and
+    takes the trials' generators as :mod:`moomdp.core.mt19937` streams, ``mt`` and
+    ``pos``, stream s being slot s's: it must draw what ``step`` draws from a
+    ``random.Random``, in the same order, so both paths give the same trials.
+    """
+
+    draws: bool
 
     def step(
         self,
@@ -105,6 +120,8 @@ class CodedDynamics(Protocol):
         objects: Mapping[str, np.ndarray],
         rewards: np.ndarray,
         terminal: np.ndarray,
+        mt: np.ndarray,
+        pos: np.ndarray,
     ) -> None:
         """For each entry i whose slot ``slots[i]`` has ``done`` RUNNING: apply
         ``joint[i]`` (agent a's action, or -1 when it does not act) to the slot's row
@@ -128,6 +145,8 @@ class Domain(ABC):
     """Whether agents see the other objects through :meth:`sight` only."""
     ties_by_id: bool = False
     """With ``partial``: whether κ's multisets keep objects of equal rank in id order."""
+    quirks: frozenset[str] = frozenset()
+    """The learners' departures from the paper that the domain asks for (see ``QUIRKS``)."""
 
     def __init__(self, params: Any, gamma: float) -> None:
         self.params, self.gamma = params, gamma

@@ -16,7 +16,7 @@ def generator(seed: int, trial: int, component: str) -> random.Random:
     """The generator of ``component`` (e.g. ``"env"``, ``"miner-1"``) in ``trial``.
 
     ``random.Random``: its state is a plain tuple that checkpoints easily, and the
-    compiled hot path continues its stream bit for bit (:mod:`moomdp.learners.mt19937`).
+    compiled hot path continues its stream bit for bit (:mod:`moomdp.core.mt19937`).
     """
     (state,) = _sequence(seed, trial, component).generate_state(1, dtype=np.uint64)
     return random.Random(int(state))

@@ -8,7 +8,7 @@ A tick's entries go through two compiled steps: :func:`check_entries`, which ref
 tick with an entry that is not the next one of a known trial before anything changes,
 then :func:`learn_entries`: per entry κ, the update of the last transition, and the
 next action, with each trial's own rows (:mod:`moomdp.learners.qtable`) and generator
-(:mod:`moomdp.learners.mt19937`), so a trial's numbers depend on nothing but its own
+(:mod:`moomdp.core.mt19937`), so a trial's numbers depend on nothing but its own
 observations. Both take the positions of the agent's entries in the tick, so a node
 whose run holds several algorithms hands each agent its own without copying them, and
 has every agent check before any learns. A node with one learner makes both steps one
@@ -22,14 +22,15 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from moomdp.core.algorithms import ALPHA, DOOQ_RULE, roles
+from moomdp.core import mt19937
+from moomdp.core.algorithms import DOOQ_RULE, roles
 from moomdp.core.codec import StateCodec
 from moomdp.core.compiled import FLOAT, INT, VOID, Group, array, kernel
 from moomdp.core.config import RunConfig
-from moomdp.core.domain import RANK_SHIFT, SIGHT_SEEN
+from moomdp.core.domain import RANK_SHIFT, SIGHT_SEEN, UNSEEN_RANK
 from moomdp.core.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
 from moomdp.core.seeding import generator, numpy_generator
-from moomdp.learners import dooq, mt19937, qlearning
+from moomdp.learners import dooq, qlearning
 from moomdp.learners.learner import Learner, LearnerError, Observation, Setting
 from moomdp.learners.qtable import EMPTY, TABLE, QTable, add, find
 
@@ -41,7 +42,16 @@ EPISODE, STEP, PREV_ROW, PREV_ACTION, SEEN = range(5)
 # columns among all the objects, and how κ lists them: in id order, as a multiset
 # (sorted), or, under partial observability, a multiset whose equal ranks stay in id order
 START, END, ABSTRACT = range(3)
-IN_ORDER, MULTISET, TIES_BY_ID = range(3)
+IN_ORDER, MULTISET, TIES_BY_ID, SEEN_FIRST = range(4)
+# Settings.quirks: the kernels' switches for moomdp.core.algorithms.QUIRKS (the last of
+# which is the SEEN_FIRST layout)
+FIRST_VISIT, CACHE_ON_PRIOR_TIE, BLIND_RANDOM, FIRST_AGENT_LEARNS = 1, 2, 4, 8
+QUIRK_BITS = {
+    "first-visit-reward": FIRST_VISIT,
+    "cache-on-prior-tie": CACHE_ON_PRIOR_TIE,
+    "blind-moves-at-random": BLIND_RANDOM,
+    "maql-first-agent-learns": FIRST_AGENT_LEARNS,
+}
 # what check_entries returns for a bad entry, as (index + 1) * len(FAULTS) + fault
 FAULTS = (
     "",
@@ -90,6 +100,8 @@ class Settings(NamedTuple):
     """Whether its rows are sparse (MAQL)."""
     n_table: int
     """Values per row: its actions, or MAQL's joint actions."""
+    quirks: int
+    """The departures from the paper the domain asks for, as bits (``QUIRK_BITS``)."""
     gamma: float
     alpha: float
     epsilon: float
@@ -101,7 +113,7 @@ ENTRIES = Group(tuple(Entries(
     done=_flags, objects=array("u2", 2, readonly=True),
 )))  # fmt: skip
 """A tick's entries as one argument of the kernels: straight from a message's buffers."""
-SETTINGS = Group(tuple(Settings(*[INT] * 7, FLOAT, FLOAT, FLOAT)))
+SETTINGS = Group(tuple(Settings(*[INT] * 8, FLOAT, FLOAT, FLOAT)))
 _MINE, _JOINT = array("i8", readonly=True), array("u1", 2, readonly=True)
 _TRACK, _RELEASED, _LIMITS, _LAYOUT = array("i8", 2), array("b1"), array("i8"), array("i8", 2)
 _SIGHT = array("i4", 3)
@@ -135,15 +147,21 @@ class TrialAgent:
         self.track = np.zeros((self.slots, 5), np.int64)
         self.released = np.zeros(self.slots, np.bool_)
         ends = np.cumsum(counts)
+        me = domain.agents[role.agents[0]]
         multiset = TIES_BY_ID if domain.partial and domain.ties_by_id else MULTISET
+        in_order = SEEN_FIRST if "own-class-unseen-last" in domain.quirks else IN_ORDER
         self.layout = np.array(
             [
-                (end - n, end, multiset if c.name in role.abstracted else IN_ORDER)
+                (
+                    end - n,
+                    end,
+                    multiset if c.name in role.abstracted else in_order if c.name == me.cls else IN_ORDER,
+                )
                 for c, n, end in zip(domain.classes, counts, ends)
             ],
             np.int64,
         ).reshape(-1, 3)
-        self.sight = domain.sight_table(domain.agents[role.agents[0]], codec)
+        self.sight = domain.sight_table(me, codec)
         self.limits = np.repeat([len(codec.values[c.name]) for c in domain.classes], counts).astype(np.int64)
         self.class_of_column = np.repeat([c.name for c in domain.classes], counts).tolist()
         self.ticks = 0
@@ -250,8 +268,9 @@ class LearningAgent(TrialAgent):
             radix=radix if joint else 0,
             sparse=int(joint),
             n_table=table_actions,
+            quirks=sum(QUIRK_BITS.get(q, 0) for q in domain.quirks),
             gamma=float(config.gamma),
-            alpha=ALPHA,
+            alpha=float(config.alpha),
             epsilon=float(config.epsilon),
         )
         # what the kernels take: tuples, which numba takes apart in half a NamedTuple's time
@@ -426,16 +445,18 @@ def _integer(value: Any) -> bool:
 @kernel(inline=True)
 def kappa(
     objects: np.ndarray, i: int, view: int, layout: np.ndarray, sight: np.ndarray, key: np.ndarray
-) -> None:
+) -> int:
     """κ(s, z) of entry ``i`` into ``key``: the agent's own object (column ``view``),
     then every class's objects in order without it; a class ``layout`` marks
     abstracted is a multiset (sorted codes). With a ``sight`` table (a partially
     observable domain's, see ``Domain.sight_table``) the agent's own object reads 0
-    and each other object what the agent sees of it, a multiset sorted by rank."""
+    and each other object what the agent sees of it, a multiset sorted by rank.
+    Returns how many other objects the agent sees (all of them, fully observable)."""
     own = objects[i, view]
     partial = sight.shape[0] > 0
     key[0] = 0 if partial else own
     j = 1
+    seen = 0
     for c in range(layout.shape[0]):
         lo = j
         for o in range(layout[c, START], layout[c, END]):
@@ -443,23 +464,37 @@ def kappa(
                 key[j] = sight[c, own, objects[i, o]] if partial else objects[i, o]
                 j += 1
         if layout[c, ABSTRACT] != IN_ORDER:
-            _sort(key, lo, j, RANK_SHIFT if layout[c, ABSTRACT] == TIES_BY_ID else 0)
+            _sort(key, lo, j, layout[c, ABSTRACT])
         if partial:
             for k in range(lo, j):
+                if key[k] >> RANK_SHIFT != UNSEEN_RANK:
+                    seen += 1
                 key[k] &= SIGHT_SEEN
+    return seen if partial else j - 1
 
 
 @kernel(inline=True)
-def _sort(key: np.ndarray, lo: int, hi: int, shift: int) -> None:
-    """Sort ``key[lo:hi]`` in place by ``key >> shift`` (insertion sort: a handful of
+def _sort(key: np.ndarray, lo: int, hi: int, order: int) -> None:
+    """Sort ``key[lo:hi]`` in place by :func:`_rank` (insertion sort: a handful of
     codes; stable, so equal ones keep their order)."""
     for a in range(lo + 1, hi):
         code = key[a]
         b = a - 1
-        while b >= lo and key[b] >> shift > code >> shift:
+        while b >= lo and _rank(key[b], order) > _rank(code, order):
             key[b + 1] = key[b]
             b -= 1
         key[b + 1] = code
+
+
+@kernel(inline=True)
+def _rank(code: int, order: int) -> int:
+    """What a layout ``order`` sorts a class's codes by: the code (MULTISET), its sight's
+    rank (TIES_BY_ID), or whether it is unseen (SEEN_FIRST)."""
+    if order == TIES_BY_ID:
+        return code >> RANK_SHIFT
+    if order == SEEN_FIRST:
+        return 1 if code >> RANK_SHIFT == UNSEEN_RANK else 0
+    return code
 
 
 @kernel(export=(INT, (ENTRIES, _MINE, INT, INT, _RELEASED, _TRACK, _LIMITS)))
@@ -518,12 +553,17 @@ def learn_entries(
     """See :meth:`LearningAgent.learn`; ``joint[j]`` belongs to entry ``mine[j]``."""
     trials, episode, step, evaluation, reward, done, objects = entries
     keys, owner, q, best, policy, index, counts, free, filled, head, links, values, free_entries = table
-    rule, view, n_moves, place, radix, sparse, n_table, gamma, alpha, epsilon = settings
+    rule, view, n_moves, place, radix, sparse, n_table, quirks, gamma, alpha, epsilon = settings
+    first_visit = quirks & FIRST_VISIT != 0
+    on_prior_tie = quirks & CACHE_ON_PRIOR_TIE != 0
+    # MAQL's other agents: keyed by the joint action's components from their own on, acting at random
+    keyed_from = place * radix if quirks & FIRST_AGENT_LEARNS else n_table
+    at_random = radix != 0 and keyed_from < n_table
     key = np.empty(keys.shape[1], np.int32)
     for j in range(len(mine)):
         i = mine[j]
         s = np.int64(trials[i]) - first
-        kappa(objects, i, view, layout, sight, key)
+        seen = kappa(objects, i, view, layout, sight, key)
         learning = evaluation[i] == 0
         if step[i] == 0:
             track[s, PREV_ROW] = EMPTY
@@ -546,31 +586,43 @@ def learn_entries(
                 action = 0
                 for o in range(joint.shape[1]):
                     action = action * radix + joint[j, o]
+                action %= keyed_from
             following = row
             if done[i] == TRUNCATED:
                 following = find(index, keys, owner, s, key)
+            # first-visit-reward: a new entry takes the reward, bootstrapping nothing
+            fresh = first_visit and (
+                qlearning.sparse_value(head, links, values, prev, action) < 0
+                if sparse
+                else q[prev, action] < 0
+            )
+            target = reward[i]
             if rule == OPTIMISTIC:
-                target = reward[i]
-                if following != EMPTY:
+                if following != EMPTY and not fresh:
                     target += gamma * best[following]
-                filled[s] += dooq.update(q, best, policy, prev, action, target)
+                if on_prior_tie:
+                    filled[s] += dooq.update_on_prior_tie(q, best, policy, prev, action, target, first_visit)
+                else:
+                    filled[s] += dooq.update(q, best, policy, prev, action, target)
             elif sparse:
-                target = reward[i]
-                if done[i] != TERMINAL:
+                if done[i] != TERMINAL and not fresh:
                     target += gamma * qlearning.sparse_max_value(head, links, values, following)
                 filled[s] += qlearning.sparse_update(
-                    head, links, values, counts, free_entries, prev, action, target, alpha
+                    head, links, values, counts, free_entries, prev, action, target, 1.0 if fresh else alpha
                 )
             else:
-                target = reward[i]
-                if done[i] != TERMINAL:
+                if done[i] != TERMINAL and not fresh:
                     target += gamma * qlearning.max_value(q, following)
-                filled[s] += qlearning.update(q, prev, action, target, alpha)
+                filled[s] += qlearning.update(q, prev, action, target, 1.0 if fresh else alpha)
         track[s, PREV_ROW] = EMPTY
         if done[i] != RUNNING:
             actions[i] = NO_ACTION
         else:
-            if rule == OPTIMISTIC:
+            if at_random or (quirks & BLIND_RANDOM and rule == OPTIMISTIC and seen == 0):
+                action = mt19937.below(mt, pos, s, n_moves)
+            elif rule == OPTIMISTIC and on_prior_tie:
+                action = dooq.act_on_cache(q, policy, row, learning, epsilon, n_moves, mt, pos, s)
+            elif rule == OPTIMISTIC:
                 action = dooq.act(policy, row, learning, epsilon, n_moves, mt, pos, s)
             elif sparse:
                 action = qlearning.sparse_act(

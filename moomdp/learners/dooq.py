@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from moomdp.core import mt19937
 from moomdp.core.compiled import kernel
-from moomdp.learners import mt19937
+from moomdp.learners import qlearning
 from moomdp.learners.qtable import EMPTY
 
 
@@ -40,6 +41,54 @@ def update(q: np.ndarray, best: np.ndarray, policy: np.ndarray, row: int, action
         best[row] = target
         policy[row] = action
     return new
+
+
+@kernel(inline=True)
+def update_on_prior_tie(
+    q: np.ndarray, best: np.ndarray, policy: np.ndarray, row: int, action: int, target: float, first: bool
+) -> int:
+    """Eq. 1 with the cache-on-prior-tie rule (``moomdp.core.algorithms.QUIRKS``): an
+    update that raises Q(row, action) sets pi(row) to ``action`` if at least two actions
+    tied at the row's maximum before it, else clears pi(row). With ``first``, a first
+    visit only sets the entry (the first-visit-reward rule). Returns 1 if the entry was new."""
+    old = q[row, action]
+    if old < 0 and first:
+        q[row, action] = max(0.0, target)
+        best[row] = max(best[row], q[row, action])
+        return 1
+    if target > max(old, 0.0):
+        ties = 0
+        for a in range(q.shape[1]):
+            if max(q[row, a], 0.0) == best[row]:
+                ties += 1
+        policy[row] = action if ties >= 2 else EMPTY
+        q[row, action] = target
+        best[row] = max(best[row], target)
+    elif old < 0:
+        q[row, action] = 0.0
+    return 1 if old < 0 else 0
+
+
+@kernel(inline=True)
+def act_on_cache(
+    q: np.ndarray,
+    policy: np.ndarray,
+    row: int,
+    explore: bool,
+    epsilon: float,
+    n_actions: int,
+    mt: np.ndarray,
+    pos: np.ndarray,
+    stream: int,
+) -> int:
+    """Acting under the cache-on-prior-tie rule: epsilon-greedy over an argmax of Q
+    when ``explore``; else pi(row) where set, or an argmax of Q, ties drawn at random."""
+    action = qlearning.explore_or(explore, epsilon, n_actions, mt, pos, stream)
+    if action >= 0:
+        return action
+    if not explore and row != EMPTY and policy[row] != EMPTY:
+        return policy[row]
+    return qlearning.greedy(q, row, mt, pos, stream)
 
 
 @kernel(inline=True)

@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from moomdp.core import mt19937
 from moomdp.core.compiled import kernel
-from moomdp.learners import mt19937
-from moomdp.learners.qtable import ACTION, EMPTY, NEXT, chain_entry
+from moomdp.learners.qtable import ACTION, EMPTY, NEXT, UNSEEN, chain_entry
 
 
 @kernel(inline=True)
@@ -111,6 +111,17 @@ def sparse_max_value(head: np.ndarray, links: np.ndarray, values: np.ndarray, ro
             best = max(best, values[entry])
             entry = links[entry, NEXT]
     return best
+
+
+@kernel(inline=True)
+def sparse_value(head: np.ndarray, links: np.ndarray, values: np.ndarray, row: int, action: int) -> float:
+    """Q(row, action) on a sparse row, ``UNSEEN`` if it has no entry."""
+    entry = head[row]
+    while entry != EMPTY and links[entry, ACTION] < action:
+        entry = links[entry, NEXT]
+    if entry != EMPTY and links[entry, ACTION] == action:
+        return values[entry]
+    return UNSEEN
 
 
 @kernel(inline=True)

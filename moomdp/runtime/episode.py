@@ -8,6 +8,7 @@ import random
 
 import numpy as np
 
+from moomdp.core import mt19937
 from moomdp.core.compiled import kernel
 from moomdp.core.domain import DOES_NOT_ACT, Domain
 from moomdp.core.evaluation_starts import EvaluationStarts
@@ -45,6 +46,10 @@ class Environments:
         self.codec = codec = domain.codec()
         self.dynamics = domain.coded(codec)
         self.rngs: list[random.Random | None] = [None] * slots
+        # a compiled transition that draws continues the generators as streams: between
+        # episodes the generator of a slot is its stream, and rngs[slot] is stale
+        self.streams = self.dynamics is not None and self.dynamics.draws
+        self.mt, self.pos = mt19937.streams(slots if self.streams else 0)
         self.base: list[dict | None] = [None] * slots
         # each class's objects as on the wire, per slot
         self.objects = {name: np.zeros((slots, n), codec.dtype[name]) for name, n in codec.counts.items()}
@@ -68,7 +73,19 @@ class Environments:
         """Draw trial ``slot``'s base state from its fresh generator."""
         rng = self.rngs[slot] = generator(self.seed, self.first + slot % self.period, "env")
         self.base[slot] = self.domain.base_state(rng)
+        self._keep(slot)
         self.episode[slot], self.done[slot] = -1, TERMINAL
+
+    def _rng(self, slot: int) -> random.Random:
+        """Trial ``slot``'s generator, where it is."""
+        if self.streams:
+            self.rngs[slot] = mt19937.generator_of(self.mt, self.pos, slot)
+        return self.rngs[slot]
+
+    def _keep(self, slot: int) -> None:
+        """Hand trial ``slot``'s generator back to its stream, if the transition draws."""
+        if self.streams:
+            mt19937.load(self.mt, self.pos, slot, self.rngs[slot].getstate())
 
     def start(self, slot: int, episode: int, evaluation: bool, cap: int, place: int = 0) -> None:
         """Begin episode ``episode`` of trial ``slot`` (cap 0: no step cap), the
@@ -80,7 +97,8 @@ class Environments:
         if evaluation and self.starts is not None:
             self._store(slot, self.starts.start(self.first + slot % self.period, episode, place))
         else:
-            self._store(slot, self.domain.episode_start(self.base[slot], self.rngs[slot]))
+            self._store(slot, self.domain.episode_start(self.base[slot], self._rng(slot)))
+            self._keep(slot)
         self.episode[slot], self.evaluation[slot], self.cap[slot] = episode, evaluation, cap
         self.step[slot] = 0
         self.reward[slot] = self.ret[slot] = self.discounted[slot] = 0.0
@@ -97,11 +115,12 @@ class Environments:
 
     def snapshot(self, slot: int) -> dict:
         """Between episodes: which one was last, and the generator."""
-        return {"episode": int(self.episode[slot]), "rng": self.rngs[slot].getstate()}
+        return {"episode": int(self.episode[slot]), "rng": self._rng(slot).getstate()}
 
     def restore(self, slot: int, snap: dict) -> None:
         self.new_trial(slot)
         self.rngs[slot].setstate(snap["rng"])
+        self._keep(slot)
         self.episode[slot] = snap["episode"]
 
     def entries(self, slots: np.ndarray) -> tuple[dict[str, bytes], dict[str, bytes]]:
@@ -128,7 +147,7 @@ class Environments:
         n = len(slots)
         rewards, terminal = self.step_reward[:n], self.step_terminal[:n]
         if self.dynamics is not None:
-            self.dynamics.step(slots, joint, self.done, self.objects, rewards, terminal)
+            self.dynamics.step(slots, joint, self.done, self.objects, rewards, terminal, self.mt, self.pos)
         else:
             for i, s in enumerate(slots.tolist()):
                 if self.done[s] != RUNNING:

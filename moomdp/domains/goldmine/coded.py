@@ -25,6 +25,8 @@ from moomdp.domains.goldmine.rules import GET_GOLD, Goldmine
 class CodedGoldmine:
     """The tables of the coded step: ``miners`` and ``gold``, arrays of codes in id order."""
 
+    draws = False
+
     def __init__(self, domain: Goldmine, codec: StateCodec) -> None:
         if any(rule.prob < 1 for rule in domain.rules):  # the tables hold one outcome per move
             raise ValueError("the coded Goldmine step has no rules with probability below 1")
@@ -57,6 +59,8 @@ class CodedGoldmine:
         objects: dict[str, np.ndarray],
         rewards: np.ndarray,
         terminal: np.ndarray,
+        mt: np.ndarray,
+        pos: np.ndarray,
     ) -> None:
         """See :class:`moomdp.core.domain.CodedDynamics`."""
         step_all(

@@ -26,13 +26,17 @@ offset (dx, dy) if both are within ``depth`` cells (a (2 depth + 1)² window), e
 "unseen"; a captured prey is unseen. DOO-Q's κ lists the preys and then the other
 predators, each class nearest first (Euclidean distance), unseen ones last.
 
+The env server steps it compiled (``coded.py``), drawing what ``step`` draws in the
+same order.
+
 Presets
     ``clean``: as above; objects at the same distance are listed by their offsets,
     so κ keeps no identity.
-    ``tcyb2018``: what the authors' code did (PREDATOR_PREY.md, A1 and A3): the episode
-    ends in the last capture's step only if the first predator stands on every prey
-    captured in it, else one step later with reward 0 (the preys captured then show as
-    -2 for that step); and objects at the same distance stay in id order.
+    ``tcyb2018``: what the authors' code did (docs/predator_prey.md, A1-A6 and
+    A10): the episode ends in the last capture's step only if the first
+    predator stands on every prey captured in it, else one step later with reward 0
+    (the preys captured then show as -2 for that step); objects at the same distance
+    stay in id order; and the learners' departures of :data:`TCYB2018_QUIRKS`.
 """
 
 from __future__ import annotations
@@ -40,15 +44,26 @@ from __future__ import annotations
 import random
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from moomdp.core.domain import Agent, Domain
+from moomdp.core.codec import StateCodec
+from moomdp.core.domain import UNSEEN_RANK, Agent, Domain
 from moomdp.core.formalism import Attribute, ObjectClass, State
+
+if TYPE_CHECKING:
+    from moomdp.domains.predator_prey.coded import CodedPredatorPrey
 
 MOVES = {"north": (0, 1), "south": (0, -1), "west": (-1, 0), "east": (1, 0)}
 CAPTURED, LEAVING = -1, -2
 PRESETS = ("clean", "tcyb2018")
-FAR = 2**14
-"""The rank of an object a predator cannot see: after every visible one."""
+TCYB2018_QUIRKS = (
+    "first-visit-reward",  # A5
+    "cache-on-prior-tie",  # A6
+    "blind-moves-at-random",  # L1, A10
+    "maql-first-agent-learns",  # A2
+    "own-class-unseen-last",  # A4
+)
+"""The learners' departures of the authors' code (moomdp.core.algorithms.QUIRKS)."""
 
 
 @dataclass(frozen=True)
@@ -84,6 +99,8 @@ class PredatorPrey(Domain):
     partial = True
     algorithms = ("dooq", "dql", "iql", "maql")
     """SAQL's one node over every predator's view is not built for partial observability."""
+    captured, leaving = (CAPTURED, CAPTURED), (LEAVING, LEAVING)
+    """A captured prey's values, and those of one captured in a late episode's last step."""
 
     def __init__(self, params: PredatorPreyParams = PredatorPreyParams(), gamma: float = 0.9) -> None:
         super().__init__(params, gamma)
@@ -99,6 +116,7 @@ class PredatorPrey(Domain):
         )
         self.abstracted = frozenset({"predator", "prey"})
         self.late_terminal = self.ties_by_id = params.preset == "tcyb2018"
+        self.quirks = frozenset(TCYB2018_QUIRKS if params.preset == "tcyb2018" else ())
         self.moves = tuple(MOVES.values())
 
     def base_state(self, rng: random.Random) -> State:
@@ -145,11 +163,17 @@ class PredatorPrey(Domain):
         d = self.params.depth
         unseen = (2 * d + 1) ** 2
         if other[0] < 0:
-            return unseen, FAR
+            return unseen, UNSEEN_RANK
         dx, dy = other[0] - own[0], other[1] - own[1]
         if abs(dx) > d or abs(dy) > d:
-            return unseen, FAR
+            return unseen, UNSEEN_RANK
         return (dx + d) * (2 * d + 1) + dy + d, dx * dx + dy * dy
+
+    def coded(self, codec: StateCodec) -> CodedPredatorPrey:
+        # imported here, as Goldmine's: an agent node never decorates a kernel it does not run
+        from moomdp.domains.predator_prey.coded import CodedPredatorPrey
+
+        return CodedPredatorPrey(self, codec)
 
     def render(self, state: State) -> list[str]:
         """The grid, north at the top: a predator's number, P a prey."""
