@@ -10,6 +10,7 @@ from learners import observe, rows, stream
 from moomdp.core.config import RunConfig
 from moomdp.core.domain import UNSEEN_RANK
 from moomdp.core.protocol import RUNNING, TERMINAL
+from moomdp.core.seeding import generator
 from moomdp.domains.predator_prey import CAPTURED, LEAVING, PredatorPrey, PredatorPreyParams
 from moomdp.learners import dooq
 from moomdp.learners.agent import LearningAgent
@@ -219,3 +220,12 @@ def test_dql_under_tcyb2018_lists_the_predators_it_sees_first():
     predators, preys = [[4, 4], [9, 9], [5, 4]], [[0, 0], [4, 3]]
     assert kappa("clean", "dql", predators, preys) == (0, 49, 31, 49, 23)
     assert kappa("tcyb2018", "dql", predators, preys) == (0, 31, 49, 49, 23)
+
+
+def test_random_predators_draw_every_move_from_their_generator_and_keep_no_table():
+    config, agent, codes = agent_and_codes("clean", "random")
+    s = codes([[4, 4], [5, 5], [3, 3]], [[4, 6], [9, 9]])
+    moves = [observe(agent, 0, k, k % 2, 1.0 * (k % 3), RUNNING, s) for k in range(40)]
+    draws = generator(config.seed, 0, "predator-0")
+    assert moves == [draws.randrange(4) for _ in range(40)]
+    assert agent.table.entries[0] == 0 and not len(agent.table.rows_of(0))

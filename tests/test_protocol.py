@@ -100,7 +100,7 @@ def test_only_learners_that_share_their_nodes_share_a_run():
     pairs = [("dooq", 10), ("dooq", 12), ("dql", 10), ("dql", 12)]
     assert [both.trial_of(n) for n in (10, 12, 13, 15)] == pairs
     assert both.trial_label(13) == "dql/10" and RunConfig(first_trial=10).trial_label(13) == "13"
-    why = "only dooq, dql, iql, maql and learners of your own share a run"
+    why = "only dooq, dql, iql, maql, random and learners of your own share a run"
     for algorithm in ("dql,saql", "saql,dooq", "dooq,dooq"):
         with pytest.raises(ConfigError, match=why):
             RunConfig(algorithm=algorithm)

@@ -4,6 +4,8 @@ import pytest
 
 from moomdp.app.plotting import plot_curves, reference_curves
 from moomdp.core.results import Row, mean_ci, read_results, t_quantile, write_results
+from moomdp.domains.goldmine import GoldmineDomain
+from moomdp.domains.predator_prey import PredatorPrey
 
 
 def test_confidence_interval_uses_students_t():
@@ -24,15 +26,21 @@ def test_results_round_trip_sorted(tmp_path):
     assert read_results(tmp_path / "r.csv") == sorted(rows)
 
 
-def test_reference_data_ships_with_the_package():
-    ref = reference_curves()
+def test_each_domains_reference_data_ships_with_the_package():
+    ref = reference_curves(GoldmineDomain.reference)
     dooq = dict((ep, (m, c, n)) for ep, m, c, n in ref["discounted_return"]["dooq"])
     assert dooq[5000] == (393.752, 11.9299, 70)
+    assert sorted(ref) == ["discounted_return", "qtable_entries", "steps"]
     assert sorted(ref["steps"]) == ["dooq", "dql", "maql", "saql"]
+    ref = reference_curves(PredatorPrey.reference)
+    assert sorted(ref) == ["qtable_entries", "steps"]
+    assert sorted(ref["steps"]) == ["dooq", "dql", "dummy", "maql", "saql"]
+    dooq = dict((ep, (m, c, n)) for ep, m, c, n in ref["steps"]["dooq"])
+    assert dooq[1500] == (63.119, 1.137, 250) and len(dooq) == 301
 
 
 def test_plot_writes_a_png(tmp_path):
     rows = [Row("dooq", t, e, 10 + t, 600.0, 300.0 + e / 100 + t, 5.0) for t in range(3) for e in (100, 200)]
-    for reference in (False, True):
+    for reference in (None, GoldmineDomain.reference, PredatorPrey.reference):
         plot_curves(rows, tmp_path / "f.png", reference=reference)
         assert (tmp_path / "f.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -189,9 +189,13 @@ def parser() -> argparse.ArgumentParser:
     )
     check.add_argument("--seed", type=int, default=0, help="seed of the episodes (default: %(default)s)")
 
-    plot = sub.add_parser("plot", help="Figures 2 and 3 from a results.csv")
+    plot = sub.add_parser("plot", help="the learning curves of a results.csv")
     plot.add_argument("results", type=Path)
-    plot.add_argument("--reference", action="store_true", help="overlay the original BRACIS 2016 curves")
+    plot.add_argument("--reference", action="store_true", help="overlay the domain's published curves")
+    plot.add_argument(
+        "--domain",
+        help="whose published curves: by default the domain of the config.json beside it, else goldmine",
+    )
     plot.add_argument("-o", "--output", type=Path, default=Path("learning_curves.png"))
     return top
 
@@ -323,8 +327,6 @@ def _cmd_experiment(args: argparse.Namespace) -> None:
     workers = args.workers or (LOOPBACK_WORKERS if args.loopback else PAIRED)
     flags = ["--timeout", str(args.timeout), *_spin_flags(args, default_spin_ms(args.loopback, workers))]
     run_experiment(base, algorithms, args.out, args.loopback, chunk, workers, flags)
-    reports = "results.csv, figure2_discounted_return.png, figure3_steps.png, table2.md, summary.md"
-    print(f"wrote {reports} in {args.out}/")
 
 
 def _cmd_orchestrator(args: argparse.Namespace) -> None:
@@ -437,7 +439,21 @@ def _cmd_plot(args: argparse.Namespace) -> None:
         rows = read_results(args.results)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
-    plot_curves(rows, args.output, reference=args.reference)
+    reference = None
+    if args.reference:
+        from moomdp import domains
+
+        name, beside = args.domain, args.results.parent / "config.json"
+        if name is None and beside.exists():
+            try:
+                name = RunConfig.from_dict(json.loads(beside.read_text())).domain
+            except (OSError, ValueError) as exc:
+                raise ConfigError(f"{beside}: {exc}") from None
+        try:
+            reference = domains.get(name or "goldmine").reference
+        except domains.DomainError as exc:
+            raise ConfigError(str(exc)) from None
+    plot_curves(rows, args.output, reference=reference)
     print(f"wrote {args.output}")
 
 

@@ -25,12 +25,11 @@ from pathlib import Path
 from moomdp.app.plotting import plot_metric, reference_curves
 from moomdp.core.algorithms import SHARE_NODES
 from moomdp.core.config import ConfigError, RunConfig
-from moomdp.core.results import Row, curves, read_results, write_results
+from moomdp.core.results import Row, curves, mean_ci, read_results, write_results
 from moomdp.domains.goldmine.table2 import table2
 from moomdp.runtime.component import RunError
 
-CHECKPOINTS = (700, 1700, 5000)
-LONGEST_FIRST = ("dql", "dooq", "iql", "maql", "saql")
+LONGEST_FIRST = ("dql", "dooq", "iql", "maql", "saql", "random")
 """The algorithms by the wall time of a chunk of Goldmine's paper run, longest first
 (DQL's trials take the most steps, SAQL's are cheap single moves)."""
 
@@ -211,17 +210,32 @@ def run_experiment(
         for row in read_results(part / "results.csv")
     ]
     write_results(out / "results.csv", rows)
-    write_reports(rows, base, algorithms, out)
+    print(f"wrote {', '.join(write_reports(rows, base, algorithms, out))} in {out}/")
     return rows
 
 
-def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], out: Path) -> None:
-    """The figures, table2.md and summary.md of a finished experiment."""
-    goldmine = base.domain == "goldmine"  # the published curves and Table II are Goldmine's
-    plot_metric(rows, "discounted_return", out / "figure2_discounted_return.png", reference=goldmine)
-    plot_metric(rows, "steps", out / "figure3_steps.png", reference=goldmine)
+FIGURES = {
+    "discounted_return": "figure2_discounted_return.png",
+    "steps": "figure3_steps.png",
+    "qtable_entries": "qtable_entries.png",
+}
+"""The figure of each metric (Goldmine's paper numbers the first two)."""
+
+
+def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], out: Path) -> list[str]:
+    """The figures, table2.md (Goldmine's) and summary.md of a finished experiment,
+    beside the domain's published results if it has them; returns the files' names."""
+    domain = base.domain_model
+    reference = domain.reference
+    ref = reference_curves(reference)
+    metrics = [m for m in FIGURES if m in ref] or ["discounted_return", "steps"]
+    written = []
+    for metric in metrics:
+        plot_metric(rows, metric, out / FIGURES[metric], reference=reference)
+        written.append(FIGURES[metric])
+    goldmine = base.domain == "goldmine"
     if goldmine:  # Table II counts Goldmine's states
-        spec = base.domain_model.spec
+        spec = domain.spec
         sizes = table2(spec.cells, spec.miners, spec.gold, spec.n_actions)
         stored = {alg: points[-1][1] for alg, points in curves(rows, "qtable_entries").items()}
         lines = [
@@ -231,12 +245,96 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
             "| algorithm | abs(S) | abs(A) | abs(S) x abs(A) | entries stored at the end (mean) |",
             "|---|---|---|---|---|",
         ]
-        for alg in algorithms:
+        for alg in (a for a in algorithms if a in sizes):  # the random baseline keeps no table
             s, a = sizes[alg]
             lines.append(f"| {alg} | {s:.2e} | {a} | {s * a:.2e} | {stored.get(alg, float('nan')):,.0f} |")
         (out / "table2.md").write_text("\n".join(lines) + "\n")
+        written.append("table2.md")
 
-    ref = reference_curves() if goldmine else {"discounted_return": {}, "steps": {}}
+    lines = (
+        [
+            f"# Results on {base.domain} beside {reference.label} (mean ± 95% CI over trials)",
+            "",
+            "(outside): this project's mean lies outside the original's 95% confidence interval, but the",
+            "two intervals overlap: a gap within what this run's trials can tell apart from chance.",
+            "(disjoint): the two intervals do not overlap: a real difference; *What was checked* below",
+            "says what could cause it." if goldmine else "says what could cause it.",
+            "",
+        ]
+        if reference
+        else [f"# Results on {base.domain} (mean ± 95% CI over trials)", ""]
+    )
+    checkpoints = reference.checkpoints if reference else ()
+    for metric in metrics:
+        lines += _metric_table(rows, ref.get(metric, {}), metric, algorithms, checkpoints)
+    lines += _paired_differences(rows, metrics, algorithms, checkpoints)
+    lines += _cost(out, algorithms)
+    if goldmine and (spec.width, spec.height, spec.miners, spec.gold) == (5, 5, 3, 6):  # the original's map
+        lines += ["", CHECKED]
+    (out / "summary.md").write_text("\n".join(lines) + "\n")
+    return ["results.csv", *written, "summary.md"]
+
+
+def _episodes(points: dict, checkpoints: Sequence[int]) -> list[int]:
+    """The checkpoints a curve reaches, and its last episode."""
+    last = max(points, default=None)
+    return sorted({e for e in (*checkpoints, last) if e is not None and e <= (last or 0)})
+
+
+def _metric_table(
+    rows: list[Row], theirs: dict, metric: str, algorithms: Sequence[str], checkpoints: Sequence[int]
+) -> list[str]:
+    ours = curves(rows, metric)
+    lines = [
+        f"## {metric.replace('_', ' ')}",
+        "",
+        "| algorithm | episode | this project | trials | original | trials |",
+        "|---|---|---|---|---|---|",
+    ]
+    for alg in algorithms:
+        mine = {ep: (m, c, n) for ep, m, c, n in ours.get(alg, [])}
+        orig = {ep: (m, c, n) for ep, m, c, n in theirs.get(alg, [])}
+        for ep in _episodes(mine, checkpoints):
+            a, b = mine.get(ep), orig.get(ep)
+            gap = abs(a[0] - b[0]) if a and b else 0.0
+            flag = " (disjoint)" if b and gap > a[1] + b[1] else " (outside)" if b and gap > b[1] else ""
+            mine_cell = f"{a[0]:.2f} ± {a[1]:.2f}{flag} | {a[2]}" if a else "- | -"
+            orig_cell = f"{b[0]:.2f} ± {b[1]:.2f} | {b[2]}" if b else "- | -"
+            lines.append(f"| {alg} | {ep} | {mine_cell} | {orig_cell} |")
+    return [*lines, ""]
+
+
+def _paired_differences(
+    rows: list[Row], metrics: Sequence[str], algorithms: Sequence[str], checkpoints: Sequence[int]
+) -> list[str]:
+    """Each algorithm minus the first, trial by trial (they share their trials' starts)."""
+    if len(algorithms) < 2:
+        return []
+    first = algorithms[0]
+    by = {(r.algorithm, r.trial, r.episode): r for r in rows}
+    lines = [
+        f"## paired differences: each algorithm minus {first}, on the same trials",
+        "",
+        "| metric | algorithm | episode | difference | trials |",
+        "|---|---|---|---|---|",
+    ]
+    for metric in metrics:
+        for alg in algorithms[1:]:
+            episodes = {ep for (a, _, ep) in by if a == alg}
+            for ep in _episodes(dict.fromkeys(episodes), checkpoints):
+                pairs = [
+                    getattr(by[alg, t, ep], metric) - getattr(r, metric)
+                    for (a, t, e), r in by.items()
+                    if a == first and e == ep and (alg, t, ep) in by
+                ]
+                if pairs:
+                    mean, ci = mean_ci(pairs)
+                    row = f"{metric.replace('_', ' ')} | {alg} | {ep} | {mean:+.2f} ± {ci:.2f} | {len(pairs)}"
+                    lines.append(f"| {row} |")
+    return [*lines, ""]
+
+
+def _cost(out: Path, algorithms: Sequence[str]) -> list[str]:
     spent = {alg: [0.0, 0, 0.0] for alg in algorithms}  # seconds, trials, peak RSS
     for group in run_groups(algorithms):  # only the chunks whose rows were merged
         for part in _group_dir(out, group).glob("trials-*/"):
@@ -253,41 +351,7 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
         alg: (f"{seconds / trials:.1f}", f"{peak:.0f}") if trials else ("-", "-")
         for alg, (seconds, trials, peak) in spent.items()
     }
-    lines = (
-        [
-            "# Results beside the original (mean ± 95% CI over trials)",
-            "",
-            "(outside): this project's mean lies outside the original's 95% confidence interval, but the",
-            "two intervals overlap: a gap within what this run's trials can tell apart from chance.",
-            "(disjoint): the two intervals do not overlap: a real difference; *What was checked* below",
-            "says what could cause it.",
-            "",
-        ]
-        if goldmine
-        else [f"# Results on {base.domain} (mean ± 95% CI over trials)", ""]
-    )
-    for metric in ("discounted_return", "steps"):
-        ours, theirs = curves(rows, metric), ref[metric]
-        lines += [
-            f"## {metric.replace('_', ' ')}",
-            "",
-            "| algorithm | episode | this project | trials | original | trials |",
-            "|---|---|---|---|---|---|",
-        ]
-        for alg in algorithms:
-            mine = {ep: (m, c, n) for ep, m, c, n in ours.get(alg, [])}
-            orig = {ep: (m, c, n) for ep, m, c, n in theirs.get(alg, [])}
-            last = max(mine, default=None)
-            for ep in sorted({e for e in (*CHECKPOINTS, last) if e is not None and e <= (last or 0)}):
-                a = mine.get(ep)
-                b = orig.get(ep)
-                gap = abs(a[0] - b[0]) if a and b else 0.0
-                flag = " (disjoint)" if b and gap > a[1] + b[1] else " (outside)" if b and gap > b[1] else ""
-                mine_cell = f"{a[0]:.1f} ± {a[1]:.1f}{flag} | {a[2]}" if a else "- | -"
-                orig_cell = f"{b[0]:.1f} ± {b[1]:.1f} | {b[2]}" if b else "- | -"
-                lines.append(f"| {alg} | {ep} | {mine_cell} | {orig_cell} |")
-        lines.append("")
-    lines += [
+    lines = [
         "## cost",
         "",
         "Wall time of the chunks divided by their trials (chunks of several trials run their trials",
@@ -297,7 +361,4 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
         "| algorithm | seconds per trial | peak RSS (MiB) |",
         "|---|---|---|",
     ]
-    lines += [f"| {alg} | {usage[alg][0]} | {usage[alg][1]} |" for alg in algorithms]
-    if goldmine and (spec.width, spec.height, spec.miners, spec.gold) == (5, 5, 3, 6):  # the original's map
-        lines += ["", CHECKED]
-    (out / "summary.md").write_text("\n".join(lines) + "\n")
+    return lines + [f"| {alg} | {usage[alg][0]} | {usage[alg][1]} |" for alg in algorithms]

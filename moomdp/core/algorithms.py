@@ -9,6 +9,7 @@ and learns with. Everything else in the runtime is the same for all of them.
            node also receives the joint action on ``joint``
     saql   one node moving every agent, one agent per step; agents with identities,
            the other classes of z as multisets; Q over (agent, action) pairs (``alpha``)
+    random one node per agent, moving at random: no table, the baseline of no learning
     MODULE:CLASS
            one node per agent; your own :class:`~moomdp.learners.learner.Learner`, given DOO-Q's
            κ and the concrete state
@@ -22,8 +23,8 @@ from dataclasses import dataclass
 
 from moomdp.core.domain import Domain
 
-ALGORITHMS = ("dooq", "dql", "iql", "maql", "saql")
-SHARE_NODES = ("dooq", "dql", "iql", "maql")
+ALGORITHMS = ("dooq", "dql", "iql", "maql", "saql", "random")
+SHARE_NODES = ("dooq", "dql", "iql", "maql", "random")
 """Learners with the same nodes (one per agent, each sending its own agent's action),
 so one run can hold trials of each: its ticks, the fixed cost of a distributed run,
 then serve them all. Each node holds one :class:`~moomdp.learners.agent.LearningAgent` per
@@ -32,9 +33,6 @@ trials, and only of those."""
 LEARNER = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*$")
 """A learner of your own, named ``MODULE:CLASS`` (:mod:`moomdp.learners.learner`); its nodes
 are like independent Q-learning's, so it shares a run with those of SHARE_NODES."""
-DOOQ_RULE = ("dooq", "dql")
-"""The learners that use DOO-Q's optimistic update and policy cache; the others
-Q-learning's update with ``RunConfig.alpha``."""
 QUIRKS = {
     "first-visit-reward": "a state-action's first update sets it to the reward alone, bootstrapping nothing",
     "cache-on-prior-tie": "DOO-Q's cache: an update that raises Q(s, a) sets pi(s) to a only if two actions "

@@ -49,7 +49,7 @@ class RunConfig:
     run_id: str = "goldmine"
     """Names the run's key space ``moomdp/<run_id>/**``; must match on every component."""
     algorithm: str = "dooq"
-    """Learner: ``dooq``, or a baseline: ``dql``, ``iql``, ``maql``, ``saql``, or your
+    """Learner: ``dooq``, or a baseline: ``dql``, ``iql``, ``maql``, ``saql``, ``random``, or your
     own as ``MODULE:CLASS`` (:mod:`moomdp.learners.learner`); or learners that share their nodes
     (:data:`~moomdp.core.algorithms.SHARE_NODES` and your own), comma-separated, each on the
     same trials."""

@@ -45,6 +45,10 @@ The contract
         multisets then list their objects by rank (nearest first, say), those of
         equal rank by what is seen, or in id order with ``ties_by_id``. A class
         outside z lists what is seen in id order.
+    ``reference`` (optional)
+        Published results to measure the domain's experiments against
+        (:class:`Reference`): ``moomdp experiment`` and ``moomdp plot --reference``
+        draw them beside a run's.
     ``quirks`` (optional)
         Departures of the learners from the paper's rules, by name
         (:data:`moomdp.core.algorithms.QUIRKS`), for a preset that runs a domain as a
@@ -86,6 +90,23 @@ RANK_SHIFT, SIGHT_SEEN = 16, 0xFFFF
 """A sight table's entry is ``rank << RANK_SHIFT | seen``; ``SIGHT_SEEN`` masks what is seen."""
 UNSEEN_RANK = 2**15 - 1
 """The rank ``Domain.sight`` gives an object the agent cannot see: after every other."""
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Published results of a domain: a CSV shipped in a package, one row per algorithm
+    (lower-cased, it names the algorithm) and evaluation ``episode``, with ``trials`` and
+    ``<column>_mean`` and ``<column>_ci95`` (the 95% CI's half-width) for the metrics
+    it has: ``disc_reward`` (discounted return), ``steps``, ``qtable`` (entries)."""
+
+    package: str
+    """The package the CSV ships in (``importlib.resources``)."""
+    resource: str
+    """Its file name there."""
+    label: str
+    """What figures call it."""
+    checkpoints: tuple[int, ...]
+    """The episodes an experiment's summary sets beside it."""
 
 
 @dataclass(frozen=True)
@@ -145,6 +166,8 @@ class Domain(ABC):
     """Whether agents see the other objects through :meth:`sight` only."""
     ties_by_id: bool = False
     """With ``partial``: whether κ's multisets keep objects of equal rank in id order."""
+    reference: ClassVar[Reference | None] = None
+    """The published results its experiments are measured against, if any."""
     quirks: frozenset[str] = frozenset()
     """The learners' departures from the paper that the domain asks for (see ``QUIRKS``)."""
 

@@ -48,7 +48,7 @@ class ClimbingGame(Domain):
 
     name = "climbing"
     Params = ClimbingParams
-    algorithms = ("dooq", "dql", "iql", "maql")  # every player acts every round: no SAQL
+    algorithms = ("dooq", "dql", "iql", "maql", "random")  # every player acts every round: no SAQL
 
     def __init__(self, params: ClimbingParams = ClimbingParams(), gamma: float = 0.9) -> None:
         super().__init__(params, gamma)

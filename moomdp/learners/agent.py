@@ -23,7 +23,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from moomdp.core import mt19937
-from moomdp.core.algorithms import DOOQ_RULE, roles
+from moomdp.core.algorithms import roles
 from moomdp.core.codec import StateCodec
 from moomdp.core.compiled import FLOAT, INT, VOID, Group, array, kernel
 from moomdp.core.config import RunConfig
@@ -62,7 +62,9 @@ FAULTS = (
     "bad objects",
 )
 N_FAULTS, BAD_OBJECTS = len(FAULTS), 5
-OPTIMISTIC, Q_LEARNING = 0, 1
+OPTIMISTIC, Q_LEARNING, RANDOM = 0, 1, 2
+RULE = {"dooq": OPTIMISTIC, "dql": OPTIMISTIC, "iql": Q_LEARNING, "maql": Q_LEARNING, "saql": Q_LEARNING}
+RULE["random"] = RANDOM  # no table: every action at random
 NO_JOINT = np.zeros((0, 0), np.uint8)  # the joint actions of a learner that takes none
 CODE = np.dtype(np.uint16)
 """The object codes the kernels take: every class as two bytes, wide enough for every
@@ -87,7 +89,8 @@ class Settings(NamedTuple):
     """What the kernels read of a built-in learner."""
 
     rule: int
-    """OPTIMISTIC (DOO-Q's update and policy cache) or Q_LEARNING (with ``alpha``)."""
+    """OPTIMISTIC (DOO-Q's update and policy cache), Q_LEARNING (with ``alpha``) or
+    RANDOM (no table: every action at random)."""
     view: int
     """The column of its own object, κ's viewpoint."""
     n_moves: int
@@ -261,7 +264,7 @@ class LearningAgent(TrialAgent):
         self.table = QTable(len(self.limits), table_actions, self.slots, sparse=joint)
         self.mt, self.pos = mt19937.streams(self.slots)
         self.settings = Settings(
-            rule=OPTIMISTIC if self.algorithm in DOOQ_RULE else Q_LEARNING,
+            rule=RULE[self.algorithm],
             view=role.view,
             n_moves=role.n_actions,
             place=radix ** (n_agents - 1 - role.agents[0]) if joint else 1,
@@ -574,7 +577,7 @@ def learn_entries(
         # s' of the update too: one probe of the index instead of two. A row just added
         # bootstraps as 0, like a state never seen.
         row = EMPTY
-        if done[i] == RUNNING:
+        if done[i] == RUNNING and rule != RANDOM:
             row = (
                 add(index, keys, owner, counts, free, s, key)
                 if learning
@@ -618,7 +621,7 @@ def learn_entries(
         if done[i] != RUNNING:
             actions[i] = NO_ACTION
         else:
-            if at_random or (quirks & BLIND_RANDOM and rule == OPTIMISTIC and seen == 0):
+            if rule == RANDOM or at_random or (quirks & BLIND_RANDOM and rule == OPTIMISTIC and seen == 0):
                 action = mt19937.below(mt, pos, s, n_moves)
             elif rule == OPTIMISTIC and on_prior_tie:
                 action = dooq.act_on_cache(q, policy, row, learning, epsilon, n_moves, mt, pos, s)

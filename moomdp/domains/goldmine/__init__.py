@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from moomdp.core.codec import StateCodec
-from moomdp.core.domain import Agent, Domain
+from moomdp.core.domain import Agent, Domain, Reference
 from moomdp.core.formalism import State
 from moomdp.domains.goldmine.rules import PRESETS, Goldmine, GoldmineSpec
 
@@ -49,6 +49,7 @@ class GoldmineDomain(Domain):
 
     name = "goldmine"
     Params = GoldmineParams
+    reference = Reference("moomdp.data", "bracis2016_goldmine_summary.csv", "BRACIS 2016", (700, 1700, 5000))
 
     def __init__(self, params: GoldmineParams = GoldmineParams(), gamma: float = 0.9) -> None:
         super().__init__(params, gamma)

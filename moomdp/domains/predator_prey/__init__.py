@@ -47,7 +47,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from moomdp.core.codec import StateCodec
-from moomdp.core.domain import UNSEEN_RANK, Agent, Domain
+from moomdp.core.domain import UNSEEN_RANK, Agent, Domain, Reference
 from moomdp.core.formalism import Attribute, ObjectClass, State
 
 if TYPE_CHECKING:
@@ -97,8 +97,10 @@ class PredatorPrey(Domain):
     name = "predator-prey"
     Params = PredatorPreyParams
     partial = True
-    algorithms = ("dooq", "dql", "iql", "maql")
+    algorithms = ("dooq", "dql", "iql", "maql", "random")
     """SAQL's one node over every predator's view is not built for partial observability."""
+    reference = Reference("moomdp.data", "tcyb2019_predator_prey_summary.csv", "TCYB 2019", (500, 1000, 1500))
+    """The authors' 250 trials, run as the tcyb2018 preset runs."""
     captured, leaving = (CAPTURED, CAPTURED), (LEAVING, LEAVING)
     """A captured prey's values, and those of one captured in a late episode's last step."""
 
