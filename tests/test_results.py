@@ -34,7 +34,7 @@ def test_each_domains_reference_data_ships_with_the_package():
     assert sorted(ref["steps"]) == ["dooq", "dql", "maql", "saql"]
     ref = reference_curves(PredatorPrey.reference)
     assert sorted(ref) == ["qtable_entries", "steps"]
-    assert sorted(ref["steps"]) == ["dooq", "dql", "dummy", "maql", "saql"]
+    assert sorted(ref["steps"]) == ["dooq", "dql", "maql", "random", "saql"]  # their Dummy
     dooq = dict((ep, (m, c, n)) for ep, m, c, n in ref["steps"]["dooq"])
     assert dooq[1500] == (63.119, 1.137, 250) and len(dooq) == 301
 

@@ -31,10 +31,12 @@ def reference_curves(
     if reference is None:
         return out
     text = resources.files(reference.package).joinpath(reference.resource).read_text()
+    renamed = dict(reference.renamed)
     for rec in csv.DictReader(text.splitlines()):
+        algorithm = rec["algorithm"].lower()
         for metric, column, _ in METRICS:
             if f"{column}_mean" in rec:
-                out.setdefault(metric, {}).setdefault(rec["algorithm"].lower(), []).append(
+                out.setdefault(metric, {}).setdefault(renamed.get(algorithm, algorithm), []).append(
                     (
                         int(rec["episode"]),
                         float(rec[f"{column}_mean"]),

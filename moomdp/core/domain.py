@@ -107,6 +107,8 @@ class Reference:
     """What figures call it."""
     checkpoints: tuple[int, ...]
     """The episodes an experiment's summary sets beside it."""
+    renamed: tuple[tuple[str, str], ...] = ()
+    """(its name, the algorithm's here) for each algorithm it calls otherwise."""
 
 
 @dataclass(frozen=True)

@@ -482,8 +482,9 @@ def _sort(key: np.ndarray, lo: int, hi: int, order: int) -> None:
     codes; stable, so equal ones keep their order)."""
     for a in range(lo + 1, hi):
         code = key[a]
+        rank = _rank(code, order)
         b = a - 1
-        while b >= lo and _rank(key[b], order) > _rank(code, order):
+        while b >= lo and _rank(key[b], order) > rank:
             key[b + 1] = key[b]
             b -= 1
         key[b + 1] = code
@@ -493,11 +494,11 @@ def _sort(key: np.ndarray, lo: int, hi: int, order: int) -> None:
 def _rank(code: int, order: int) -> int:
     """What a layout ``order`` sorts a class's codes by: the code (MULTISET), its sight's
     rank (TIES_BY_ID), or whether it is unseen (SEEN_FIRST)."""
+    if order == MULTISET:
+        return code
     if order == TIES_BY_ID:
         return code >> RANK_SHIFT
-    if order == SEEN_FIRST:
-        return 1 if code >> RANK_SHIFT == UNSEEN_RANK else 0
-    return code
+    return 1 if code >> RANK_SHIFT == UNSEEN_RANK else 0  # SEEN_FIRST
 
 
 @kernel(export=(INT, (ENTRIES, _MINE, INT, INT, _RELEASED, _TRACK, _LIMITS)))

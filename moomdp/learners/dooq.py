@@ -104,7 +104,7 @@ def act(
 ) -> int:
     """Epsilon-greedy when ``explore``, else the greedy action of Eq. 2, in state ``row``
     (``EMPTY``: never updated), drawing from generator ``stream``."""
-    if explore and mt19937.uniform(mt, pos, stream) < epsilon:
-        return mt19937.below(mt, pos, stream, n_actions)
-    action = EMPTY if row == EMPTY else policy[row]
+    action = qlearning.explore_or(explore, epsilon, n_actions, mt, pos, stream)
+    if action < 0:
+        action = EMPTY if row == EMPTY else policy[row]
     return mt19937.below(mt, pos, stream, n_actions) if action == EMPTY else action

@@ -99,7 +99,13 @@ class PredatorPrey(Domain):
     partial = True
     algorithms = ("dooq", "dql", "iql", "maql", "random")
     """SAQL's one node over every predator's view is not built for partial observability."""
-    reference = Reference("moomdp.data", "tcyb2019_predator_prey_summary.csv", "TCYB 2019", (500, 1000, 1500))
+    reference = Reference(
+        "moomdp.data",
+        "tcyb2019_predator_prey_summary.csv",
+        "TCYB 2019",
+        (500, 1000, 1500),
+        (("dummy", "random"),),
+    )
     """The authors' 250 trials, run as the tcyb2018 preset runs."""
     captured, leaving = (CAPTURED, CAPTURED), (LEAVING, LEAVING)
     """A captured prey's values, and those of one captured in a late episode's last step."""
