@@ -142,3 +142,18 @@ def test_an_experiment_on_another_domain_has_no_paper_columns(tmp_path):
     assert "| iql | 40 |" in summary and "What was checked" not in summary
     dooq = [line.split("|") for line in summary.splitlines() if line.startswith("| dooq | 40 |")]
     assert [cells[5] for cells in dooq] == [" - "] * 2  # no original to stand beside
+
+
+def test_an_experiment_on_predator_prey_stands_beside_the_authors_results(tmp_path):
+    args = ["--domain", "predator-prey", "--domain-arg", "preset=tcyb2018", "--algorithms", "dooq,random",
+            "--trials", "2", "--episodes", "10", "--eval-every", "5", "--eval-episodes", "2",
+            "--eval-starts", "2", "--eval-at-start", "true", "--loopback"]  # fmt: skip
+    done = moomdp("experiment", *args, "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    assert {p.name for p in tmp_path.glob("*.png")} == {"figure3_steps.png", "qtable_entries.png"}
+    summary = (tmp_path / "summary.md").read_text()
+    assert summary.startswith("# Results on predator-prey beside TCYB 2019")
+    steps = summary[summary.index("## steps") : summary.index("## qtable entries")]
+    published = {line.split("|")[1].strip(): line.split("|")[5:7] for line in steps.splitlines()[4:] if line}
+    assert published == {"dooq": [" 93.31 ± 1.35 ", " 250 "], "random": [" 100.96 ± 0.98 ", " 250 "]}
+    assert "| steps | random | 10 |" in summary  # paired with DOO-Q on the same trials

@@ -257,8 +257,8 @@ def write_reports(rows: list[Row], base: RunConfig, algorithms: Sequence[str], o
             "",
             "(outside): this project's mean lies outside the original's 95% confidence interval, but the",
             "two intervals overlap: a gap within what this run's trials can tell apart from chance.",
-            "(disjoint): the two intervals do not overlap: a real difference; *What was checked* below",
-            "says what could cause it." if goldmine else "says what could cause it.",
+            "(disjoint): the two intervals do not overlap: a real difference"
+            + ("; *What was checked* below says what could cause it." if goldmine else "."),
             "",
         ]
         if reference
