@@ -63,7 +63,10 @@ def test_a_run_with_evaluations_of_several_episodes_writes_one_row_per_evaluatio
     assert done.returncode == 0, done.stderr
     rows = read_results(tmp_path / "results.csv")
     assert [(r.trial, r.episode) for r in rows] == [(t, e) for t in (0, 1) for e in (0, 3, 6)]
-    assert all((r.steps * 4).is_integer() for r in rows)
+    # one-step episodes: the mean of four is 1 (their sum would be 4), and the returns are
+    # means of four of the game's integer payoffs, not all whole
+    assert all(r.steps == 1 and (r.ret * 4).is_integer() for r in rows)
+    assert not all(r.ret.is_integer() for r in rows)
 
 
 @pytest.mark.parametrize(

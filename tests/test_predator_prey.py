@@ -7,6 +7,7 @@ import pytest
 from conftest import loopback_results, moomdp
 from learners import observe, rows, stream
 
+from moomdp.core.algorithms import unsupported
 from moomdp.core.config import RunConfig
 from moomdp.core.domain import UNSEEN_RANK
 from moomdp.core.protocol import RUNNING, TERMINAL
@@ -122,7 +123,7 @@ def test_it_runs_as_processes_as_in_loopback(tmp_path_factory, tmp_path):
             "--eval-every", "10", "--eval-episodes", "3", "--eval-starts", "5", "--eval-at-start", "true",
             "--learn-cap", "100", "--eval-cap", "100", "--seed", "4"]  # fmt: skip
     expected = loopback_results(tmp_path_factory, args)
-    done = moomdp("run", *args, "--out", str(tmp_path))
+    done = moomdp("run", *args, "--out", str(tmp_path), timeout=300)  # the first after an install compiles
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "results.csv").read_text() == expected
     assert len(expected.splitlines()) == 1 + 2 * 2 * 3  # two algorithms, two trials, three evaluations
@@ -229,3 +230,12 @@ def test_random_predators_draw_every_move_from_their_generator_and_keep_no_table
     draws = generator(config.seed, 0, "predator-0")
     assert moves == [draws.randrange(4) for _ in range(40)]
     assert agent.table.entries[0] == 0 and not len(agent.table.rows_of(0))
+
+
+def test_a_domain_that_asks_for_a_quirk_no_kernel_has_is_refused():
+    misspelled = PredatorPrey()
+    misspelled.quirks = frozenset({"first-visit-rewards"})
+    assert unsupported("dooq", misspelled) == (
+        "domain predator-prey asks for quirks no learner has: first-visit-rewards"
+    )
+    assert unsupported("dooq", PredatorPrey(PredatorPreyParams(preset="tcyb2018"))) == ""

@@ -100,6 +100,9 @@ def unsupported(algorithm: str, domain: Domain) -> str:
     """Why ``domain`` cannot host ``algorithm`` ("" if it can)."""
     if hosted(algorithm):
         return ""
+    unknown = sorted(set(domain.quirks) - set(QUIRKS))
+    if unknown:  # a switch no kernel has would run the paper's learner under another's name
+        return f"domain {domain.name} asks for quirks no learner has: {', '.join(unknown)}"
     if domain.algorithms is not None and algorithm not in domain.algorithms:
         supported = ", ".join(domain.algorithms)
         return f"domain {domain.name} does not support {algorithm} (it supports {supported})"

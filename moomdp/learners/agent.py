@@ -40,11 +40,12 @@ from moomdp.learners.qtable import EMPTY, TABLE, QTable, add, find
 EPISODE, STEP, PREV_ROW, PREV_ACTION, SEEN = range(5)
 # LearningAgent.layout, one row per class in key order: its first and past-last
 # columns among all the objects, and how κ lists them: in id order, as a multiset
-# (sorted), or, under partial observability, a multiset whose equal ranks stay in id order
+# (sorted), and under partial observability also as a multiset whose equal ranks stay
+# in id order, or in id order with the unseen ones last (the own-class-unseen-last quirk)
 START, END, ABSTRACT = range(3)
 IN_ORDER, MULTISET, TIES_BY_ID, SEEN_FIRST = range(4)
-# Settings.quirks: the kernels' switches for moomdp.core.algorithms.QUIRKS (the last of
-# which is the SEEN_FIRST layout)
+# Settings.quirks: the kernels' switches for moomdp.core.algorithms.QUIRKS, but for
+# own-class-unseen-last, which is the SEEN_FIRST layout
 FIRST_VISIT, CACHE_ON_PRIOR_TIE, BLIND_RANDOM, FIRST_AGENT_LEARNS = 1, 2, 4, 8
 QUIRK_BITS = {
     "first-visit-reward": FIRST_VISIT,
@@ -63,8 +64,11 @@ FAULTS = (
 )
 N_FAULTS, BAD_OBJECTS = len(FAULTS), 5
 OPTIMISTIC, Q_LEARNING, RANDOM = 0, 1, 2
-RULE = {"dooq": OPTIMISTIC, "dql": OPTIMISTIC, "iql": Q_LEARNING, "maql": Q_LEARNING, "saql": Q_LEARNING}
-RULE["random"] = RANDOM  # no table: every action at random
+RULE = {
+    "dooq": OPTIMISTIC, "dql": OPTIMISTIC, "iql": Q_LEARNING, "maql": Q_LEARNING, "saql": Q_LEARNING,
+    "random": RANDOM,
+}  # fmt: skip
+"""Each built-in learner's update rule (RANDOM: no table, every action at random)."""
 NO_JOINT = np.zeros((0, 0), np.uint8)  # the joint actions of a learner that takes none
 CODE = np.dtype(np.uint16)
 """The object codes the kernels take: every class as two bytes, wide enough for every
