@@ -67,7 +67,7 @@ def test_saql_moves_one_miner_per_step():
     config = RunConfig(algorithm="saql")
     (role,) = config.roles
     assert role.id == "saql" and role.n_actions == 15
-    assert role.moves(7) == (1, 2) and role.moves(14) == (2, 4)
+    assert role.moves(7) == ((1, 2),) and role.moves(14) == ((2, 4),)
     domain = config.domain_model.mdp
     s = {"miner": [[1, 1], [2, 2], [3, 3]], "gold": [[4, 4]]}
     domain.step(s, [None, EAST, None])

@@ -63,7 +63,8 @@ def test_the_agents_key_is_the_formalisms_kappa_in_codes(algorithm):
                 "miner": bytes(rng.randrange(25) for _ in range(3)),
                 "gold": bytes(rng.randrange(36) for _ in range(6)),
             }
-            kappa = abstract_state(s, "miner", role.view, ("miner", "gold"), role.abstracted)
+            (view,) = role.views
+            kappa = abstract_state(s, "miner", view, ("miner", "gold"), role.abstracted)
             assert agent.key(s) == kappa
 
 

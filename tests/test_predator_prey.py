@@ -1,21 +1,24 @@
 """Predator-Prey: its rules step by step, what a predator sees and its κ, and the
 domain through the runtime."""
 
+import dataclasses
 import random
 
+import numpy as np
 import pytest
 from conftest import loopback_results, moomdp
 from learners import observe, rows, stream
 
-from moomdp.core.algorithms import unsupported
+from moomdp.core.algorithms import roles, unsupported
 from moomdp.core.config import RunConfig
-from moomdp.core.domain import UNSEEN_RANK
-from moomdp.core.protocol import RUNNING, TERMINAL
+from moomdp.core.domain import DOES_NOT_ACT, UNSEEN_RANK
+from moomdp.core.protocol import NO_ACTION, RUNNING, TERMINAL
 from moomdp.core.seeding import generator
 from moomdp.domains.predator_prey import CAPTURED, LEAVING, PredatorPrey, PredatorPreyParams
 from moomdp.learners import dooq
 from moomdp.learners.agent import LearningAgent
 from moomdp.learners.qtable import EMPTY
+from moomdp.runtime.episode import joint_actions, move_table
 from moomdp.testing import check_domain
 
 NORTH, SOUTH, WEST, EAST = range(4)
@@ -118,15 +121,17 @@ def test_kappa_lists_each_class_nearest_first_without_the_predators_own_position
     assert kappa("clean", "dooq", predators, [GONE, [9, 0]]) == (0, 25, 31, 49, 49)
 
 
-def test_it_runs_as_processes_as_in_loopback(tmp_path_factory, tmp_path):
-    args = ["--domain", "predator-prey", "--algorithm", "dooq,maql", "--trials", "2", "--episodes", "20",
+@pytest.mark.parametrize("algorithms", ["dooq,maql", "saql"])
+def test_it_runs_as_processes_as_in_loopback(tmp_path_factory, tmp_path, algorithms):
+    args = ["--domain", "predator-prey", "--algorithm", algorithms, "--trials", "2", "--episodes", "20",
             "--eval-every", "10", "--eval-episodes", "3", "--eval-starts", "5", "--eval-at-start", "true",
             "--learn-cap", "100", "--eval-cap", "100", "--seed", "4"]  # fmt: skip
     expected = loopback_results(tmp_path_factory, args)
     done = moomdp("run", *args, "--out", str(tmp_path), timeout=300)  # the first after an install compiles
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "results.csv").read_text() == expected
-    assert len(expected.splitlines()) == 1 + 2 * 2 * 3  # two algorithms, two trials, three evaluations
+    runs = len(algorithms.split(",")) * 2  # two trials of each
+    assert len(expected.splitlines()) == 1 + runs * 3  # three evaluations
 
 
 # The learners as the authors' code ran them (the tcyb2018 preset's quirks)
@@ -239,3 +244,47 @@ def test_a_domain_that_asks_for_a_quirk_no_kernel_has_is_refused():
         "domain predator-prey asks for quirks no learner has: first-visit-rewards"
     )
     assert unsupported("dooq", PredatorPrey(PredatorPreyParams(preset="tcyb2018"))) == ""
+
+
+# SAQL as the authors ran it: one learner moving every predator each step
+
+
+def test_saql_sends_one_joint_action_that_moves_every_predator():
+    domain = PredatorPrey()
+    (role,) = roles("saql", domain)
+    assert role.n_actions == 64 and role.moves((1 * 4 + 2) * 4 + 3) == ((0, 1), (1, 2), (2, 3))
+    moves = move_table((role,), 3)
+    joint, ended = np.zeros((2, 3), np.int64), np.zeros(2, np.int64)
+    done = np.array([RUNNING, TERMINAL], np.uint8)
+    replies = np.array([[63, NO_ACTION]], np.uint8)
+    assert joint_actions(replies, np.arange(2), done, moves, joint, ended) == 1 and ended[0] == 1
+    assert joint[0].tolist() == [3, 3, 3] and joint[1].tolist() == [DOES_NOT_ACT] * 3
+    # Goldmine's SAQL moves one miner a step: the others do not act
+    (miners,) = RunConfig(algorithm="saql").roles
+    assert move_table((miners,), 3)[0, 7].tolist() == [DOES_NOT_ACT, 2, DOES_NOT_ACT]
+
+
+@pytest.mark.parametrize("preset", ["clean", "tcyb2018"])
+def test_saqls_state_is_every_predators_view_in_predator_order(preset):
+    config = RunConfig(domain="predator-prey", algorithm="saql", domain_args={"preset": preset})
+    saql = LearningAgent(config, "saql", "saql")
+    dooq_config = dataclasses.replace(config, algorithm="dooq")
+    predators = [LearningAgent(dooq_config, f"predator-{k}", "dooq") for k in range(3)]
+    rng = random.Random(5)
+    cells = [*range(10)]
+    for _ in range(300):
+        s = saql.codec.code({
+            "predator": [[rng.choice(cells), rng.choice(cells)] for _ in range(3)],
+            "prey": [[rng.choice([*cells, CAPTURED]), rng.choice(cells)] for _ in range(2)],
+        })  # fmt: skip
+        assert saql.key(s) == sum((p.key(s) for p in predators), ())
+
+
+def test_saql_learns_the_joint_action_it_sent_with_the_alpha_rule():
+    config, agent, codes = agent_and_codes("clean", "saql", "saql", epsilon=0.0)
+    s = codes([[4, 4], [5, 5], [3, 3]], [[4, 6], [9, 9]])
+    sent = observe(agent, 0, 0, False, 0.0, RUNNING, s)
+    observe(agent, 0, 1, False, 1.0, TERMINAL, s)
+    row = agent.table.row_values(agent.table.lookup(0, agent.key(s)))
+    assert [a for a, v in enumerate(row) if v >= 0] == [sent] and row[sent] == config.alpha
+    assert {observe(agent, 1, k, True, 0.0, RUNNING, s) for k in range(10)} == {sent}  # greedy

@@ -7,8 +7,11 @@ and learns with. Everything else in the runtime is the same for all of them.
            over its own actions
     maql   one node per agent; DOO-Q's κ; Q over joint actions (``alpha``), so the
            node also receives the joint action on ``joint``
-    saql   one node moving every agent, one agent per step; agents with identities,
-           the other classes of z as multisets; Q over (agent, action) pairs (``alpha``)
+    saql   one node moving every agent: one agent per step, over (agent, action) pairs, or,
+           on a domain that sets ``joint_central``, all of them every step, over joint
+           actions; its key keeps the agents' identities and makes the other classes of z
+           multisets, or on a partially observable domain is every agent's κ in agent
+           order; Q-learning (``alpha``)
     random one node per agent, moving at random: no table, the baseline of no learning
     MODULE:CLASS
            one node per agent; your own :class:`~moomdp.learners.learner.Learner`, given DOO-Q's
@@ -47,7 +50,8 @@ QUIRKS = {
 """Departures from the paper's learners that a domain may ask for (``Domain.quirks``),
 to run as a published code did; each is a switch of the agents' kernels."""
 MAX_JOINT_ACTIONS = 3125
-"""MAQL's row holds a value per joint action (q ** agents): 5 actions, up to 5 agents."""
+"""A row over joint actions (MAQL's, and SAQL's on a ``joint_central`` domain) holds a
+value per joint action (q ** agents): 5 actions, up to 5 agents."""
 
 
 @dataclass(frozen=True)
@@ -59,26 +63,39 @@ class Role:
     """The agents it moves (their indices in agent order); with several, one per step."""
     actions: tuple[int, ...]
     """How many actions each of those agents has."""
-    view: int
-    """The column (object position, class after class) whose viewpoint κ takes: its
-    agent's object (SAQL: the first agent's, with every agent kept)."""
+    views: tuple[int, ...]
+    """The columns (object positions, class after class) whose viewpoints its key takes,
+    one κ after another: its agent's object (SAQL: the first agent's, with every agent
+    kept; on a partially observable domain every agent's, each seeing what it sees)."""
     abstracted: frozenset[str]
     """Classes whose objects lose their ids in its key."""
     observes_joint: bool
     """Whether it receives the joint action (MAQL only)."""
+    joint: bool = False
+    """Whether its action moves all its agents at once (a joint action, first agent's
+    component most significant) rather than one of them."""
 
     @property
     def n_actions(self) -> int:
-        """The range of the action it sends: its agents' actions one after another."""
-        return sum(self.actions)
+        """The range of the action it sends: its agents' actions one after another, or
+        their joint actions."""
+        return math.prod(self.actions) if self.joint else sum(self.actions)
 
-    def moves(self, action: int) -> tuple[int, int]:
-        """(agent, individual action) that ``action`` stands for."""
+    def moves(self, action: int) -> tuple[tuple[int, int], ...]:
+        """The (agent, individual action) pairs that ``action`` stands for."""
+        if not 0 <= action < self.n_actions:
+            raise ValueError("action out of range")
+        if self.joint:
+            pairs = []
+            for agent, count in reversed(tuple(zip(self.agents, self.actions))):
+                action, move = divmod(action, count)
+                pairs.append((agent, move))
+            return tuple(reversed(pairs))
         for agent, count in zip(self.agents, self.actions):
             if action < count:
-                return agent, action
+                return ((agent, action),)
             action -= count
-        raise ValueError("action out of range")
+        raise AssertionError("unreachable")
 
 
 def hosted(algorithm: str) -> bool:
@@ -107,12 +124,12 @@ def unsupported(algorithm: str, domain: Domain) -> str:
         supported = ", ".join(domain.algorithms)
         return f"domain {domain.name} does not support {algorithm} (it supports {supported})"
     counts = [len(a.actions) for a in domain.agents]
-    if algorithm == "maql":
+    if algorithm == "maql" or (algorithm == "saql" and domain.joint_central):
         if len(set(counts)) > 1:
-            return "maql needs every agent to have the same number of actions"
+            return f"{algorithm} needs every agent to have the same number of actions"
         if math.prod(counts) > MAX_JOINT_ACTIONS:
             return (
-                f"maql on {len(counts)} agents has {math.prod(counts):,} joint actions per state; "
+                f"{algorithm} on {len(counts)} agents has {math.prod(counts):,} joint actions per state; "
                 f"at most {MAX_JOINT_ACTIONS:,}"
             )
     return ""
@@ -123,13 +140,14 @@ def roles(algorithm: str, domain: Domain) -> tuple[Role, ...]:
     agents = domain.agents
     counts = tuple(len(a.actions) for a in agents)
     if algorithm == "saql":
-        kept = {a.cls for a in agents}
-        return (
-            Role("saql", tuple(range(len(agents))), counts, domain.column(agents[0]),
-                 domain.abstracted - kept, False),
-        )  # fmt: skip
+        if domain.partial:
+            views, abstracted = tuple(map(domain.column, agents)), domain.abstracted
+        else:
+            views, abstracted = (domain.column(agents[0]),), domain.abstracted - {a.cls for a in agents}
+        everyone = tuple(range(len(agents)))
+        return (Role("saql", everyone, counts, views, abstracted, False, domain.joint_central),)
     abstracted = frozenset() if algorithm == "dql" else domain.abstracted
     return tuple(
-        Role(a.id, (i,), (counts[i],), domain.column(a), abstracted, algorithm == "maql")
+        Role(a.id, (i,), (counts[i],), (domain.column(a),), abstracted, algorithm == "maql")
         for i, a in enumerate(agents)
     )

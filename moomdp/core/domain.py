@@ -45,6 +45,9 @@ The contract
         multisets then list their objects by rank (nearest first, say), those of
         equal rank by what is seen, or in id order with ``ties_by_id``. A class
         outside z lists what is seen in id order.
+    ``joint_central`` (optional)
+        Whether SAQL, the one central learner, moves every agent each step over their
+        joint actions, rather than one agent a step over (agent, action) pairs.
     ``reference`` (optional)
         Published results to measure the domain's experiments against
         (:class:`Reference`): ``moomdp experiment`` and ``moomdp plot --reference``
@@ -168,6 +171,8 @@ class Domain(ABC):
     """Whether agents see the other objects through :meth:`sight` only."""
     ties_by_id: bool = False
     """With ``partial``: whether κ's multisets keep objects of equal rank in id order."""
+    joint_central: ClassVar[bool] = False
+    """Whether SAQL moves every agent each step (a joint action) instead of one."""
     reference: ClassVar[Reference | None] = None
     """The published results its experiments are measured against, if any."""
     quirks: frozenset[str] = frozenset()

@@ -38,8 +38,8 @@ from moomdp.learners.qtable import EMPTY, TABLE, QTable, add, find
 # to learn from (PREV_ROW EMPTY: none), and the last tick with an entry of the trial (a
 # second entry in one tick is a duplicate)
 EPISODE, STEP, PREV_ROW, PREV_ACTION, SEEN = range(5)
-# LearningAgent.layout, one row per class in key order: its first and past-last
-# columns among all the objects, and how κ lists them: in id order, as a multiset
+# LearningAgent.layout, per viewpoint one row per class in key order: its first and
+# past-last columns among all the objects, and how κ lists them: in id order, as a multiset
 # (sorted), and under partial observability also as a multiset whose equal ranks stay
 # in id order, or in id order with the unseen ones last (the own-class-unseen-last quirk)
 START, END, ABSTRACT = range(3)
@@ -95,8 +95,6 @@ class Settings(NamedTuple):
     rule: int
     """OPTIMISTIC (DOO-Q's update and policy cache), Q_LEARNING (with ``alpha``) or
     RANDOM (no table: every action at random)."""
-    view: int
-    """The column of its own object, κ's viewpoint."""
     n_moves: int
     """The range of the action it sends."""
     place: int
@@ -120,10 +118,10 @@ ENTRIES = Group(tuple(Entries(
     done=_flags, objects=array("u2", 2, readonly=True),
 )))  # fmt: skip
 """A tick's entries as one argument of the kernels: straight from a message's buffers."""
-SETTINGS = Group(tuple(Settings(*[INT] * 8, FLOAT, FLOAT, FLOAT)))
+SETTINGS = Group(tuple(Settings(*[INT] * 7, FLOAT, FLOAT, FLOAT)))
 _MINE, _JOINT = array("i8", readonly=True), array("u1", 2, readonly=True)
-_TRACK, _RELEASED, _LIMITS, _LAYOUT = array("i8", 2), array("b1"), array("i8"), array("i8", 2)
-_SIGHT = array("i4", 3)
+_TRACK, _RELEASED, _LIMITS, _VIEWS = array("i8", 2), array("b1"), array("i8"), array("i8")
+_LAYOUT, _SIGHT = array("i8", 3), array("i4", 4)
 _GENERATORS = (array("u4", 2), array("i8"))  # mt19937.streams
 _ANSWERS = (array("u1"), array("u4"))  # the actions and table sizes a tick answers with
 
@@ -154,21 +152,28 @@ class TrialAgent:
         self.track = np.zeros((self.slots, 5), np.int64)
         self.released = np.zeros(self.slots, np.bool_)
         ends = np.cumsum(counts)
-        me = domain.agents[role.agents[0]]
         multiset = TIES_BY_ID if domain.partial and domain.ties_by_id else MULTISET
         in_order = SEEN_FIRST if "own-class-unseen-last" in domain.quirks else IN_ORDER
+        viewers = [next(a for a in domain.agents if domain.column(a) == view) for view in role.views]
+        self.views = np.array(role.views, np.int64)
         self.layout = np.array(
             [
-                (
-                    end - n,
-                    end,
-                    multiset if c.name in role.abstracted else in_order if c.name == me.cls else IN_ORDER,
-                )
-                for c, n, end in zip(domain.classes, counts, ends)
+                [
+                    (
+                        end - n,
+                        end,
+                        multiset if c.name in role.abstracted else in_order if c.name == me.cls else IN_ORDER,
+                    )
+                    for c, n, end in zip(domain.classes, counts, ends)
+                ]
+                for me in viewers
             ],
             np.int64,
-        ).reshape(-1, 3)
-        self.sight = domain.sight_table(me, codec)
+        ).reshape(len(viewers), -1, 3)
+        tables = [domain.sight_table(me, codec) for me in viewers]
+        self.sight = np.zeros((len(tables), *np.max([t.shape for t in tables], axis=0)), np.int32)
+        for v, table in enumerate(tables):
+            self.sight[v, : table.shape[0], : table.shape[1], : table.shape[2]] = table
         self.limits = np.repeat([len(codec.values[c.name]) for c in domain.classes], counts).astype(np.int64)
         self.class_of_column = np.repeat([c.name for c in domain.classes], counts).tolist()
         self.ticks = 0
@@ -250,8 +255,8 @@ class TrialAgent:
 
     def _kappa(self, objects: np.ndarray, i: int) -> tuple[int, ...]:
         """κ(s, z) of entry ``i`` of a tick's ``objects``."""
-        key = np.empty(objects.shape[1], np.int32)
-        kappa(objects, i, self.role.view, self.layout, self.sight, key)
+        key = np.empty(objects.shape[1] * len(self.views), np.int32)
+        kappa(objects, i, self.views, self.layout, self.sight, key)
         return tuple(key.tolist())
 
 
@@ -264,16 +269,16 @@ class LearningAgent(TrialAgent):
         domain, role, joint = config.domain_model, self.role, self.observes_joint
         n_agents, radix = len(domain.agents), len(domain.agents[0].actions)  # MAQL: agents alike
         table_actions = radix**n_agents if joint else role.n_actions
-        # MAQL's rows are sparse: a state sees a handful of its 125 joint actions
-        self.table = QTable(len(self.limits), table_actions, self.slots, sparse=joint)
+        # MAQL's rows and a joint SAQL's are sparse: a state sees a handful of its joint actions
+        sparse = joint or role.joint
+        self.table = QTable(len(self.limits) * len(role.views), table_actions, self.slots, sparse=sparse)
         self.mt, self.pos = mt19937.streams(self.slots)
         self.settings = Settings(
             rule=RULE[self.algorithm],
-            view=role.view,
             n_moves=role.n_actions,
             place=radix ** (n_agents - 1 - role.agents[0]) if joint else 1,
             radix=radix if joint else 0,
-            sparse=int(joint),
+            sparse=int(sparse),
             n_table=table_actions,
             quirks=sum(QUIRK_BITS.get(q, 0) for q in domain.quirks),
             gamma=float(config.gamma),
@@ -309,7 +314,7 @@ class LearningAgent(TrialAgent):
         self.table.reserve(len(mine))
         learn_entries(
             tuple(entries), mine, NO_JOINT if joint is None else joint, self.first, self.track, self.mt,
-            self.pos, self.table.arrays(), self.values, self.layout, self.sight, actions, sizes,
+            self.pos, self.table.arrays(), self.values, self.views, self.layout, self.sight, actions, sizes,
         )  # fmt: skip
 
     def observe(
@@ -326,8 +331,8 @@ class LearningAgent(TrialAgent):
         self.ticks += 1
         fault = observe_entries(
             tuple(entries), mine, NO_JOINT if joint is None else joint, self.first, self.ticks, self.released,
-            self.track, self.mt, self.pos, self.table.arrays(), self.limits, self.values, self.layout,
-            self.sight, actions, sizes,
+            self.track, self.mt, self.pos, self.table.arrays(), self.limits, self.values, self.views,
+            self.layout, self.sight, actions, sizes,
         )  # fmt: skip
         return self._fault(fault, entries)
 
@@ -451,33 +456,39 @@ def _integer(value: Any) -> bool:
 
 @kernel(inline=True)
 def kappa(
-    objects: np.ndarray, i: int, view: int, layout: np.ndarray, sight: np.ndarray, key: np.ndarray
+    objects: np.ndarray, i: int, views: np.ndarray, layout: np.ndarray, sight: np.ndarray, key: np.ndarray
 ) -> int:
-    """κ(s, z) of entry ``i`` into ``key``: the agent's own object (column ``view``),
-    then every class's objects in order without it; a class ``layout`` marks
-    abstracted is a multiset (sorted codes). With a ``sight`` table (a partially
-    observable domain's, see ``Domain.sight_table``) the agent's own object reads 0
-    and each other object what the agent sees of it, a multiset sorted by rank.
-    Returns how many other objects the agent sees (all of them, fully observable)."""
-    own = objects[i, view]
-    partial = sight.shape[0] > 0
-    key[0] = 0 if partial else own
-    j = 1
+    """κ(s, z) of entry ``i`` into ``key``, from each viewpoint v in turn (one, but for
+    SAQL on a partially observable domain): the object at column ``views[v]``, then
+    every class's objects in order without it; a class ``layout[v]`` marks abstracted
+    is a multiset (sorted codes). With a ``sight`` table (a partially observable
+    domain's, see ``Domain.sight_table``) the viewpoint's own object reads 0 and each
+    other object what it sees of it, a multiset sorted by rank.
+    Returns how many other objects are seen (all of them, fully observable)."""
+    partial = sight.shape[1] > 0
+    width = objects.shape[1]
     seen = 0
-    for c in range(layout.shape[0]):
-        lo = j
-        for o in range(layout[c, START], layout[c, END]):
-            if o != view:
-                key[j] = sight[c, own, objects[i, o]] if partial else objects[i, o]
-                j += 1
-        if layout[c, ABSTRACT] != IN_ORDER:
-            _sort(key, lo, j, layout[c, ABSTRACT])
-        if partial:
-            for k in range(lo, j):
-                if key[k] >> RANK_SHIFT != UNSEEN_RANK:
-                    seen += 1
-                key[k] &= SIGHT_SEEN
-    return seen if partial else j - 1
+    for v in range(len(views)):
+        view = views[v]
+        own = objects[i, view]
+        key[v * width] = 0 if partial else own
+        j = v * width + 1
+        for c in range(layout.shape[1]):
+            lo = j
+            for o in range(layout[v, c, START], layout[v, c, END]):
+                if o != view:
+                    key[j] = sight[v, c, own, objects[i, o]] if partial else objects[i, o]
+                    j += 1
+            if layout[v, c, ABSTRACT] != IN_ORDER:
+                _sort(key, lo, j, layout[v, c, ABSTRACT])
+            if partial:
+                for k in range(lo, j):
+                    if key[k] >> RANK_SHIFT != UNSEEN_RANK:
+                        seen += 1
+                    key[k] &= SIGHT_SEEN
+            else:
+                seen += j - lo
+    return seen
 
 
 @kernel(inline=True)
@@ -535,33 +546,33 @@ def check_entries(entries, mine, first, tick, released, track, limits):  # fmt: 
 
 
 @kernel(export=(INT, (
-    ENTRIES, _MINE, _JOINT, INT, INT, _RELEASED, _TRACK, *_GENERATORS, TABLE, _LIMITS, SETTINGS, _LAYOUT,
-    _SIGHT, *_ANSWERS,
+    ENTRIES, _MINE, _JOINT, INT, INT, _RELEASED, _TRACK, *_GENERATORS, TABLE, _LIMITS, SETTINGS, _VIEWS,
+    _LAYOUT, _SIGHT, *_ANSWERS,
 )))  # fmt: skip
 def observe_entries(
-    entries, mine, joint, first, tick, released, track, mt, pos, table, limits, settings, layout, sight,
-    actions, sizes,
+    entries, mine, joint, first, tick, released, track, mt, pos, table, limits, settings, views, layout,
+    sight, actions, sizes,
 ):  # fmt: skip
     """:func:`check_entries`, then :func:`learn_entries` if it passed; see
     :meth:`LearningAgent.observe`."""
     fault = check_entries(entries, mine, first, tick, released, track, limits)
     if fault == 0:
         learn_entries(
-            entries, mine, joint, first, track, mt, pos, table, settings, layout, sight, actions, sizes
+            entries, mine, joint, first, track, mt, pos, table, settings, views, layout, sight, actions, sizes
         )
     return fault
 
 
 @kernel(export=(VOID, (
-    ENTRIES, _MINE, _JOINT, INT, _TRACK, *_GENERATORS, TABLE, SETTINGS, _LAYOUT, _SIGHT, *_ANSWERS,
+    ENTRIES, _MINE, _JOINT, INT, _TRACK, *_GENERATORS, TABLE, SETTINGS, _VIEWS, _LAYOUT, _SIGHT, *_ANSWERS,
 )))  # fmt: skip
 def learn_entries(
-    entries, mine, joint, first, track, mt, pos, table, settings, layout, sight, actions, sizes
+    entries, mine, joint, first, track, mt, pos, table, settings, views, layout, sight, actions, sizes
 ):  # fmt: skip
     """See :meth:`LearningAgent.learn`; ``joint[j]`` belongs to entry ``mine[j]``."""
     trials, episode, step, evaluation, reward, done, objects = entries
     keys, owner, q, best, policy, index, counts, free, filled, head, links, values, free_entries = table
-    rule, view, n_moves, place, radix, sparse, n_table, quirks, gamma, alpha, epsilon = settings
+    rule, n_moves, place, radix, sparse, n_table, quirks, gamma, alpha, epsilon = settings
     first_visit = quirks & FIRST_VISIT != 0
     on_prior_tie = quirks & CACHE_ON_PRIOR_TIE != 0
     # MAQL's other agents: keyed by the joint action's components from their own on, acting at random
@@ -571,7 +582,7 @@ def learn_entries(
     for j in range(len(mine)):
         i = mine[j]
         s = np.int64(trials[i]) - first
-        seen = kappa(objects, i, view, layout, sight, key)
+        seen = kappa(objects, i, views, layout, sight, key)
         learning = evaluation[i] == 0
         if step[i] == 0:
             track[s, PREV_ROW] = EMPTY

@@ -32,7 +32,7 @@ from moomdp.core.protocol import (
 from moomdp.core.schedule import trial_schedule
 from moomdp.runtime.bus import Bus
 from moomdp.runtime.component import Participant, RunError
-from moomdp.runtime.episode import ACTION_FAULTS, Environments, action_fault, joint_actions
+from moomdp.runtime.episode import ACTION_FAULTS, Environments, action_fault, joint_actions, move_table
 
 HEARTBEAT = 1.0
 """Seconds between the empty result messages that show the server is stepping."""
@@ -97,13 +97,7 @@ class EnvServer(Participant):
         self.envs = Environments(
             domain, config.gamma, config.seed, config.first_trial, config.slots, config.trials, starts
         )
-        # node a's action u is action agent_move[a, u] of agent agent_of[a, u]
-        width = max(r.n_actions for r in config.roles)
-        self.agent_of = np.zeros((len(config.roles), width), np.int64)
-        self.agent_move = np.zeros((len(config.roles), width), np.int64)
-        for a, role in enumerate(config.roles):
-            for u in range(role.n_actions):
-                self.agent_of[a, u], self.agent_move[a, u] = role.moves(u)
+        self.moves = move_table(config.roles, len(domain.agents))
         # buffers of a tick: the agents' actions, the joint actions, the entries that ended
         self.reply_actions = np.zeros((len(config.roles), config.slots), np.uint8)
         n_agents = len(domain.agents)
@@ -212,9 +206,7 @@ class EnvServer(Participant):
         n = len(slots)
         replies = [self.replies[a] for a in self.agents]
         joint, ended = self.joint[:n], self.ended[:n]
-        n_ended = joint_actions(
-            self.reply_actions[:, :n], slots, e.done, self.agent_of, self.agent_move, joint, ended
-        )
+        n_ended = joint_actions(self.reply_actions[:, :n], slots, e.done, self.moves, joint, ended)
         if self.publish_joint:
             running = np.flatnonzero(e.done[slots] == RUNNING)
             self.last_joint[slots[running]] = joint[running]

@@ -5,10 +5,12 @@ it goes on the wire) so one compiled call steps all the trials of a tick."""
 from __future__ import annotations
 
 import random
+from collections.abc import Sequence
 
 import numpy as np
 
 from moomdp.core import mt19937
+from moomdp.core.algorithms import Role
 from moomdp.core.compiled import kernel
 from moomdp.core.domain import DOES_NOT_ACT, Domain
 from moomdp.core.evaluation_starts import EvaluationStarts
@@ -190,19 +192,33 @@ def record(slots, rewards, terminal, gamma, step, cap, done, reward, ret, discou
             done[s] = TRUNCATED
 
 
+def move_table(roles: Sequence[Role], n_agents: int) -> np.ndarray:
+    """What each node's action moves: ``table[a, u, k]`` is agent k's action when node a
+    sends u, or ``DOES_NOT_ACT``; the ``moves`` of :func:`joint_actions`."""
+    width = max(r.n_actions for r in roles)
+    table = np.full((len(roles), width, n_agents), DOES_NOT_ACT, np.int64)
+    for a, role in enumerate(roles):
+        for u in range(role.n_actions):
+            for agent, move in role.moves(u):
+                table[a, u, agent] = move
+    return table
+
+
 @kernel
-def joint_actions(replies, slots, done, agent_of, agent_move, joint, ended) -> int:  # fmt: skip
+def joint_actions(replies, slots, done, moves, joint, ended) -> int:  # fmt: skip
     """Each running entry's joint action from the nodes' action bytes ``replies``
-    (node, entry): node ``a``'s action ``u`` is action ``agent_move[a, u]`` of agent
-    ``agent_of[a, u]``; the other agents do not act. The entries whose episode is
-    over go to ``ended``, in order; returns how many."""
+    (node, entry): node ``a``'s action ``u`` is action ``moves[a, u, k]`` of agent
+    ``k``, or moves none of it (``DOES_NOT_ACT``); an agent no node moves does not act.
+    The entries whose episode is over go to ``ended``, in order; returns how many."""
     n_ended = 0
     for i in range(len(slots)):
         joint[i, :] = DOES_NOT_ACT
         if done[slots[i]] == RUNNING:
             for a in range(len(replies)):
                 u = replies[a, i]
-                joint[i, agent_of[a, u]] = agent_move[a, u]
+                for k in range(moves.shape[2]):
+                    if moves[a, u, k] != DOES_NOT_ACT:
+                        joint[i, k] = moves[a, u, k]
         else:
             ended[n_ended] = i
             n_ended += 1

@@ -97,8 +97,8 @@ class PredatorPrey(Domain):
     name = "predator-prey"
     Params = PredatorPreyParams
     partial = True
-    algorithms = ("dooq", "dql", "iql", "maql", "random")
-    """SAQL's one node over every predator's view is not built for partial observability."""
+    joint_central = True
+    """SAQL moves every predator each step, over the 64 joint actions, as the authors' did."""
     reference = Reference(
         "moomdp.data",
         "tcyb2019_predator_prey_summary.csv",
