@@ -12,7 +12,7 @@ from test_loopback import RecordingBus
 
 from moomdp.core.config import RunConfig
 from moomdp.core.protocol import ACTION_COLUMNS, RUNNING, STATE_COLUMNS, TERMINAL, columns, decode
-from moomdp.domains.goldmine.rules import EAST
+from moomdp.domains.goldmine.rules import EAST, GET_GOLD
 from moomdp.learners import qlearning
 from moomdp.learners.agent import LearningAgent
 from moomdp.runtime.agent_node import AgentNode
@@ -145,3 +145,65 @@ def test_q_learning_snapshot_survives_pickling_and_resumes_exactly():
     assert [observe(b, 1, k, False, 1.0, RUNNING, s, joint) for k, s in enumerate(states)] == [
         observe(a, 1, k, False, 1.0, RUNNING, s, joint) for k, s in enumerate(states)
     ]
+
+
+# MAQL as the original code keyed GetGold: by the piece (maql-actions-by-object)
+
+BY_PIECE = {"preset": "bracis2016", "quirks": "maql-actions-by-object"}
+PLAIN = 6  # bracis2016's actions; a label 6 + g is GetGold on piece g
+AWAY = (4, 4)
+
+
+def gold_on_first_miner(*pieces):
+    """Gold with ``pieces`` on miner 0's cell (0, 0), the others away."""
+    return [(0, 0) if g in pieces else AWAY for g in range(6)]
+
+
+def test_maql_by_piece_learns_the_joint_action_with_the_lowest_piece_on_the_cell():
+    config = RunConfig(algorithm="maql", domain_args=BY_PIECE)
+    codec = config.domain_model.codec()
+    agent = LearningAgent(config, "miner-1")
+    s0 = codec.code({"miner": [(0, 0), (1, 1), (2, 2)], "gold": gold_on_first_miner(2, 4)})
+    s1 = codec.code({"miner": [(0, 0), (1, 2), (3, 2)], "gold": gold_on_first_miner(4)})
+    observe(agent, 0, 0, False, 0.0, RUNNING, s0)
+    # miner 0 took GetGold (piece 2), miner 1 north, miner 2 GetGold on nothing
+    observe(agent, 0, 1, False, 10.0, TERMINAL, s1, joint=(GET_GOLD, 0, GET_GOLD))
+    row = agent.table.row_values(agent.table.lookup(0, agent.key(s0)))
+    labelled = ((PLAIN + 2) * 12 + 0) * 12 + GET_GOLD
+    assert [u for u, v in enumerate(row) if v >= 0] == [labelled]
+    assert row[labelled] == config.alpha * 10.0
+
+
+def test_maql_by_piece_acts_only_on_joint_actions_that_fit_the_state():
+    config = RunConfig(algorithm="maql", domain_args=BY_PIECE, epsilon=0.0)
+    codec = config.domain_model.codec()
+    agent = LearningAgent(config, "miner-1")
+    miners = [(0, 0), (1, 1), (2, 2)]
+    s0 = codec.code({"miner": miners, "gold": gold_on_first_miner(2)})
+    observe(agent, 0, 0, False, 0.0, RUNNING, s0)
+    observe(agent, 0, 1, False, 10.0, TERMINAL, s0, joint=(GET_GOLD, EAST, 0))
+    greedy = {observe(agent, 1, k, True, 0.0, RUNNING, s0) for k in range(20)}
+    assert greedy == {EAST}  # its part of the one joint action of value above 0
+    # the same abstract state with piece 3 on the cell instead of 2: that entry does not fit
+    other = codec.code({"miner": miners, "gold": gold_on_first_miner(3)})
+    assert agent.key(other) == agent.key(s0)
+    assert len({observe(agent, 2, k, True, 0.0, RUNNING, other) for k in range(40)}) > 1
+    # without the quirk one entry serves every piece
+    config = RunConfig(algorithm="maql", domain_args={"preset": "bracis2016"}, epsilon=0.0)
+    plain = LearningAgent(config, "miner-1")
+    observe(plain, 0, 0, False, 0.0, RUNNING, s0)
+    observe(plain, 0, 1, False, 10.0, TERMINAL, s0, joint=(GET_GOLD, EAST, 0))
+    assert {observe(plain, 1, k, True, 0.0, RUNNING, other) for k in range(20)} == {EAST}
+
+
+def test_maql_by_piece_is_refused_where_no_action_targets_an_object():
+    from moomdp.core.algorithms import unsupported
+    from moomdp.domains.pursuit import Pursuit
+
+    domain = Pursuit()
+    domain.quirks = frozenset({"maql-actions-by-object"})
+    assert unsupported("maql", domain) == (
+        "domain pursuit: maql-actions-by-object needs a targeted action (Domain.targeted)"
+    )
+    with pytest.raises(ValueError, match="go with preset bracis2016"):
+        RunConfig(algorithm="maql", domain_args={"quirks": "maql-actions-by-object"})

@@ -46,6 +46,9 @@ QUIRKS = {
     "tables keyed by the joint action's components from their own on",
     "own-class-unseen-last": "outside z, the other objects of the agent's own class are listed seen ones "
     "first, in id order, then the unseen ones",
+    "maql-actions-by-object": "MAQL: a joint action names the object each agent's targeted action acts on "
+    "in the state it is taken in (Domain.targeted; on nothing, or on the lowest-id object), and the max and "
+    "argmax over a state's joint actions count only those that fit it",
 }
 """Departures from the paper's learners that a domain may ask for (``Domain.quirks``),
 to run as a published code did; each is a switch of the agents' kernels."""
@@ -124,6 +127,11 @@ def unsupported(algorithm: str, domain: Domain) -> str:
         supported = ", ".join(domain.algorithms)
         return f"domain {domain.name} does not support {algorithm} (it supports {supported})"
     counts = [len(a.actions) for a in domain.agents]
+    if algorithm == "maql" and "maql-actions-by-object" in domain.quirks:
+        why = _targeted_unsupported(domain)
+        if why:
+            return f"domain {domain.name}: maql-actions-by-object {why}"
+        counts = [n + domain.counts[domain.targeted[1]] for n in counts]  # type: ignore[index]
     if algorithm == "maql" or (algorithm == "saql" and domain.joint_central):
         if len(set(counts)) > 1:
             return f"{algorithm} needs every agent to have the same number of actions"
@@ -132,6 +140,19 @@ def unsupported(algorithm: str, domain: Domain) -> str:
                 f"{algorithm} on {len(counts)} agents has {math.prod(counts):,} joint actions per state; "
                 f"at most {MAX_JOINT_ACTIONS:,}"
             )
+    return ""
+
+
+def _targeted_unsupported(domain: Domain) -> str:
+    """Why maql-actions-by-object cannot label ``domain``'s joint actions ("" if it can)."""
+    if domain.targeted is None:
+        return "needs a targeted action (Domain.targeted)"
+    action, cls = domain.targeted
+    if cls not in domain.counts or any(action not in a.actions for a in domain.agents):
+        return f"needs class {cls} and action {action} for every agent"
+    first = domain.column(domain.agents[0])
+    if [domain.column(a) for a in domain.agents] != list(range(first, first + len(domain.agents))):
+        return "needs the agents to be the objects of one class, in agent order"
     return ""
 
 

@@ -45,6 +45,11 @@ The contract
         multisets then list their objects by rank (nearest first, say), those of
         equal rank by what is seen, or in id order with ``ties_by_id``. A class
         outside z lists what is seen in id order.
+    ``targeted`` and ``acts_on(agent, own, other)`` (optional)
+        An action that acts on one object of a class, as (action name, class name): on
+        the lowest-id object ``acts_on`` says the agent's object, with values ``own``,
+        acts on (Goldmine's get_gold and the pieces on the miner's cell). Only a quirk
+        that keys actions by their object reads it.
     ``joint_central`` (optional)
         Whether SAQL, the one central learner, moves every agent each step over their
         joint actions, rather than one agent a step over (agent, action) pairs.
@@ -171,6 +176,8 @@ class Domain(ABC):
     """Whether agents see the other objects through :meth:`sight` only."""
     ties_by_id: bool = False
     """With ``partial``: whether κ's multisets keep objects of equal rank in id order."""
+    targeted: ClassVar[tuple[str, str] | None] = None
+    """(action name, class name) of an action that acts on one object of that class."""
     joint_central: ClassVar[bool] = False
     """Whether SAQL moves every agent each step (a joint action) instead of one."""
     reference: ClassVar[Reference | None] = None
@@ -224,6 +231,20 @@ class Domain(ABC):
                     table[c, a, b] = rank << RANK_SHIFT | seen
         return table
 
+    def acts_on(self, agent: Agent, own: Sequence[int], other: Sequence[int]) -> bool:
+        """With ``targeted``: whether ``agent``'s targeted action, its own object having
+        the values ``own``, may act on an object of the targeted class with ``other``."""
+        raise NotImplementedError(f"domain {self.name} sets targeted but has no acts_on")
+
+    def target_table(self, agent: Agent, codec: StateCodec) -> np.ndarray:
+        """:meth:`acts_on` over codes, for the agents' kernels: ``table[own, other]`` is 1
+        where ``agent``'s object with code ``own`` may act on the targeted class's object
+        with code ``other``; an empty table for a domain without ``targeted``."""
+        if self.targeted is None:
+            return np.zeros((0, 0), np.uint8)
+        mine, theirs = codec.values[agent.cls], codec.values[self.targeted[1]]
+        return np.array([[self.acts_on(agent, own, other) for other in theirs] for own in mine], np.uint8)
+
     def coded(self, codec: StateCodec) -> CodedDynamics | None:
         """The compiled transition, if the domain has one."""
         return None
@@ -234,9 +255,13 @@ class Domain(ABC):
 
     def column(self, agent: Agent) -> int:
         """The position of ``agent``'s object among all the objects, class after class."""
+        return self.columns(agent.cls)[agent.index]
+
+    def columns(self, cls: str) -> range:
+        """The positions of class ``cls``'s objects among all the objects, class after class."""
         offset = 0
         for c in self.classes:
-            if c.name == agent.cls:
-                return offset + agent.index
+            if c.name == cls:
+                return range(offset, offset + self.counts[cls])
             offset += self.counts[c.name]
-        raise ValueError(f"agent {agent.id}'s class {agent.cls} is not a class of the domain")
+        raise ValueError(f"{cls} is not a class of domain {self.name}")

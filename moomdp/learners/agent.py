@@ -30,14 +30,15 @@ from moomdp.core.config import RunConfig
 from moomdp.core.domain import RANK_SHIFT, SIGHT_SEEN, UNSEEN_RANK
 from moomdp.core.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
 from moomdp.core.seeding import generator, numpy_generator
-from moomdp.learners import dooq, qlearning
+from moomdp.learners import dooq, qlearning, targeted
 from moomdp.learners.learner import Learner, LearnerError, Observation, Setting
 from moomdp.learners.qtable import EMPTY, TABLE, QTable, add, find
 
 # columns of LearningAgent.track: the last (episode, step) observed, the (s̃, a) still
-# to learn from (PREV_ROW EMPTY: none), and the last tick with an entry of the trial (a
-# second entry in one tick is a duplicate)
-EPISODE, STEP, PREV_ROW, PREV_ACTION, SEEN = range(5)
+# to learn from (PREV_ROW EMPTY: none), the last tick with an entry of the trial (a
+# second entry in one tick is a duplicate), and the targeted-action labels of s̃
+# (maql-actions-by-object)
+EPISODE, STEP, PREV_ROW, PREV_ACTION, SEEN, PREV_LABELS = range(6)
 # LearningAgent.layout, per viewpoint one row per class in key order: its first and
 # past-last columns among all the objects, and how κ lists them: in id order, as a multiset
 # (sorted), and under partial observability also as a multiset whose equal ranks stay
@@ -46,12 +47,13 @@ START, END, ABSTRACT = range(3)
 IN_ORDER, MULTISET, TIES_BY_ID, SEEN_FIRST = range(4)
 # Settings.quirks: the kernels' switches for moomdp.core.algorithms.QUIRKS, but for
 # own-class-unseen-last, which is the SEEN_FIRST layout
-FIRST_VISIT, CACHE_ON_PRIOR_TIE, BLIND_RANDOM, FIRST_AGENT_LEARNS = 1, 2, 4, 8
+FIRST_VISIT, CACHE_ON_PRIOR_TIE, BLIND_RANDOM, FIRST_AGENT_LEARNS, BY_OBJECT = 1, 2, 4, 8, 16
 QUIRK_BITS = {
     "first-visit-reward": FIRST_VISIT,
     "cache-on-prior-tie": CACHE_ON_PRIOR_TIE,
     "blind-moves-at-random": BLIND_RANDOM,
     "maql-first-agent-learns": FIRST_AGENT_LEARNS,
+    "maql-actions-by-object": BY_OBJECT,
 }
 # what check_entries returns for a bad entry, as (index + 1) * len(FAULTS) + fault
 FAULTS = (
@@ -107,6 +109,14 @@ class Settings(NamedTuple):
     """Values per row: its actions, or MAQL's joint actions."""
     quirks: int
     """The departures from the paper the domain asks for, as bits (``QUIRK_BITS``)."""
+    target: int
+    """The domain's targeted action (-1: none), which maql-actions-by-object labels."""
+    agents: int
+    """The column of the first agent's object (maql-actions-by-object)."""
+    target_lo: int
+    """The targeted class's first column (maql-actions-by-object)."""
+    target_hi: int
+    """Its past-last column."""
     gamma: float
     alpha: float
     epsilon: float
@@ -118,10 +128,10 @@ ENTRIES = Group(tuple(Entries(
     done=_flags, objects=array("u2", 2, readonly=True),
 )))  # fmt: skip
 """A tick's entries as one argument of the kernels: straight from a message's buffers."""
-SETTINGS = Group(tuple(Settings(*[INT] * 7, FLOAT, FLOAT, FLOAT)))
+SETTINGS = Group(tuple(Settings(*[INT] * 11, FLOAT, FLOAT, FLOAT)))
 _MINE, _JOINT = array("i8", readonly=True), array("u1", 2, readonly=True)
 _TRACK, _RELEASED, _LIMITS, _VIEWS = array("i8", 2), array("b1"), array("i8"), array("i8")
-_LAYOUT, _SIGHT = array("i8", 3), array("i4", 4)
+_LAYOUT, _SIGHT, _ACTS_ON = array("i8", 3), array("i4", 4), array("u1", 2)
 _GENERATORS = (array("u4", 2), array("i8"))  # mt19937.streams
 _ANSWERS = (array("u1"), array("u4"))  # the actions and table sizes a tick answers with
 
@@ -149,7 +159,7 @@ class TrialAgent:
         self.slots = config.trials
         self.observes_joint = role.observes_joint
         counts = [codec.counts[c.name] for c in domain.classes]
-        self.track = np.zeros((self.slots, 5), np.int64)
+        self.track = np.zeros((self.slots, 6), np.int64)
         self.released = np.zeros(self.slots, np.bool_)
         ends = np.cumsum(counts)
         multiset = TIES_BY_ID if domain.partial and domain.ties_by_id else MULTISET
@@ -191,7 +201,7 @@ class TrialAgent:
 
     def start(self, slot: int) -> None:
         """A fresh trial in ``slot``."""
-        self.track[slot] = (-1, -1, EMPTY, 0, 0)
+        self.track[slot] = (-1, -1, EMPTY, 0, 0, 0)
         self.released[slot] = False
 
     def release(self, slot: int) -> None:
@@ -268,6 +278,15 @@ class LearningAgent(TrialAgent):
     def allocate(self, config: RunConfig) -> None:
         domain, role, joint = config.domain_model, self.role, self.observes_joint
         n_agents, radix = len(domain.agents), len(domain.agents[0].actions)  # MAQL: agents alike
+        target, agents, target_lo, target_hi = -1, 0, 0, 0
+        me = domain.agents[role.agents[0]]
+        self.acts_on = np.zeros((0, 0), np.uint8)
+        if joint and "maql-actions-by-object" in domain.quirks:  # labels: see moomdp.learners.targeted
+            action, cls = domain.targeted
+            target, agents = me.actions.index(action), domain.column(domain.agents[0])
+            target_lo, target_hi = domain.columns(cls).start, domain.columns(cls).stop
+            radix += domain.counts[cls]
+            self.acts_on = domain.target_table(me, self.codec)
         table_actions = radix**n_agents if joint else role.n_actions
         # MAQL's rows and a joint SAQL's are sparse: a state sees a handful of its joint actions
         sparse = joint or role.joint
@@ -281,6 +300,10 @@ class LearningAgent(TrialAgent):
             sparse=int(sparse),
             n_table=table_actions,
             quirks=sum(QUIRK_BITS.get(q, 0) for q in domain.quirks),
+            target=target,
+            agents=agents,
+            target_lo=target_lo,
+            target_hi=target_hi,
             gamma=float(config.gamma),
             alpha=float(config.alpha),
             epsilon=float(config.epsilon),
@@ -314,7 +337,8 @@ class LearningAgent(TrialAgent):
         self.table.reserve(len(mine))
         learn_entries(
             tuple(entries), mine, NO_JOINT if joint is None else joint, self.first, self.track, self.mt,
-            self.pos, self.table.arrays(), self.values, self.views, self.layout, self.sight, actions, sizes,
+            self.pos, self.table.arrays(), self.values, self.views, self.layout, self.sight, self.acts_on,
+            actions, sizes,
         )  # fmt: skip
 
     def observe(
@@ -332,7 +356,7 @@ class LearningAgent(TrialAgent):
         fault = observe_entries(
             tuple(entries), mine, NO_JOINT if joint is None else joint, self.first, self.ticks, self.released,
             self.track, self.mt, self.pos, self.table.arrays(), self.limits, self.values, self.views,
-            self.layout, self.sight, actions, sizes,
+            self.layout, self.sight, self.acts_on, actions, sizes,
         )  # fmt: skip
         return self._fault(fault, entries)
 
@@ -547,32 +571,43 @@ def check_entries(entries, mine, first, tick, released, track, limits):  # fmt: 
 
 @kernel(export=(INT, (
     ENTRIES, _MINE, _JOINT, INT, INT, _RELEASED, _TRACK, *_GENERATORS, TABLE, _LIMITS, SETTINGS, _VIEWS,
-    _LAYOUT, _SIGHT, *_ANSWERS,
+    _LAYOUT, _SIGHT, _ACTS_ON, *_ANSWERS,
 )))  # fmt: skip
 def observe_entries(
     entries, mine, joint, first, tick, released, track, mt, pos, table, limits, settings, views, layout,
-    sight, actions, sizes,
+    sight, acts_on, actions, sizes,
 ):  # fmt: skip
     """:func:`check_entries`, then :func:`learn_entries` if it passed; see
     :meth:`LearningAgent.observe`."""
     fault = check_entries(entries, mine, first, tick, released, track, limits)
     if fault == 0:
         learn_entries(
-            entries, mine, joint, first, track, mt, pos, table, settings, views, layout, sight, actions, sizes
-        )
+            entries, mine, joint, first, track, mt, pos, table, settings, views, layout, sight, acts_on,
+            actions, sizes,
+        )  # fmt: skip
     return fault
 
 
 @kernel(export=(VOID, (
-    ENTRIES, _MINE, _JOINT, INT, _TRACK, *_GENERATORS, TABLE, SETTINGS, _VIEWS, _LAYOUT, _SIGHT, *_ANSWERS,
+    ENTRIES, _MINE, _JOINT, INT, _TRACK, *_GENERATORS, TABLE, SETTINGS, _VIEWS, _LAYOUT, _SIGHT, _ACTS_ON,
+    *_ANSWERS,
 )))  # fmt: skip
 def learn_entries(
-    entries, mine, joint, first, track, mt, pos, table, settings, views, layout, sight, actions, sizes
+    entries, mine, joint, first, track, mt, pos, table, settings, views, layout, sight, acts_on, actions,
+    sizes,
 ):  # fmt: skip
     """See :meth:`LearningAgent.learn`; ``joint[j]`` belongs to entry ``mine[j]``."""
     trials, episode, step, evaluation, reward, done, objects = entries
     keys, owner, q, best, policy, index, counts, free, filled, head, links, values, free_entries = table
-    rule, n_moves, place, radix, sparse, n_table, quirks, gamma, alpha, epsilon = settings
+    (
+        rule, n_moves, place, radix, sparse, n_table, quirks, target, agents, target_lo, target_hi, gamma,
+        alpha, epsilon,
+    ) = settings  # fmt: skip
+    by_object = quirks & BY_OBJECT != 0
+    where = (target, n_moves, radix, agents, target_lo, target_hi)  # see moomdp.learners.targeted
+    n_agents = 0  # of a joint action index: n_table is radix ** n_agents
+    while radix > 1 and radix**n_agents < n_table:
+        n_agents += 1
     first_visit = quirks & FIRST_VISIT != 0
     on_prior_tie = quirks & CACHE_ON_PRIOR_TIE != 0
     # MAQL's other agents: keyed by the joint action's components from their own on, acting at random
@@ -601,7 +636,9 @@ def learn_entries(
             )
         if prev != EMPTY and learning:
             action = track[s, PREV_ACTION]
-            if radix:
+            if by_object:
+                action = targeted.label_joint(joint, j, track[s, PREV_LABELS], n_table, where)
+            elif radix:
                 action = 0
                 for o in range(joint.shape[1]):
                     action = action * radix + joint[j, o]
@@ -615,24 +652,29 @@ def learn_entries(
                 if sparse
                 else q[prev, action] < 0
             )
-            target = reward[i]
+            value = reward[i]
             if rule == OPTIMISTIC:
                 if following != EMPTY and not fresh:
-                    target += gamma * best[following]
+                    value += gamma * best[following]
                 if on_prior_tie:
-                    filled[s] += dooq.update_on_prior_tie(q, best, policy, prev, action, target, first_visit)
+                    filled[s] += dooq.update_on_prior_tie(q, best, policy, prev, action, value, first_visit)
                 else:
-                    filled[s] += dooq.update(q, best, policy, prev, action, target)
+                    filled[s] += dooq.update(q, best, policy, prev, action, value)
             elif sparse:
                 if done[i] != TERMINAL and not fresh:
-                    target += gamma * qlearning.sparse_max_value(head, links, values, following)
+                    if by_object:
+                        value += gamma * targeted.fit_max(
+                            head, links, values, following, objects, i, n_agents, acts_on, where
+                        )
+                    else:
+                        value += gamma * qlearning.sparse_max_value(head, links, values, following)
                 filled[s] += qlearning.sparse_update(
-                    head, links, values, counts, free_entries, prev, action, target, 1.0 if fresh else alpha
+                    head, links, values, counts, free_entries, prev, action, value, 1.0 if fresh else alpha
                 )
             else:
                 if done[i] != TERMINAL and not fresh:
-                    target += gamma * qlearning.max_value(q, following)
-                filled[s] += qlearning.update(q, prev, action, target, 1.0 if fresh else alpha)
+                    value += gamma * qlearning.max_value(q, following)
+                filled[s] += qlearning.update(q, prev, action, value, 1.0 if fresh else alpha)
         track[s, PREV_ROW] = EMPTY
         if done[i] != RUNNING:
             actions[i] = NO_ACTION
@@ -643,6 +685,11 @@ def learn_entries(
                 action = dooq.act_on_cache(q, policy, row, learning, epsilon, n_moves, mt, pos, s)
             elif rule == OPTIMISTIC:
                 action = dooq.act(policy, row, learning, epsilon, n_moves, mt, pos, s)
+            elif by_object:
+                action = targeted.act(
+                    head, links, values, row, objects, i, n_agents, acts_on, where, learning, epsilon, place,
+                    mt, pos, s,
+                )  # fmt: skip
             elif sparse:
                 action = qlearning.sparse_act(
                     head, links, values, n_table, row, learning, epsilon, n_moves, place, mt, pos, s
@@ -653,4 +700,6 @@ def learn_entries(
             if learning:
                 track[s, PREV_ROW] = row
                 track[s, PREV_ACTION] = action
+                if by_object:
+                    track[s, PREV_LABELS] = targeted.labels(objects, i, n_agents, acts_on, where)
         sizes[i] = filled[s]

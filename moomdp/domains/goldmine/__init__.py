@@ -20,7 +20,10 @@ from moomdp.domains.goldmine.rules import PRESETS, Goldmine, GoldmineSpec
 if TYPE_CHECKING:
     from moomdp.domains.goldmine.coded import CodedGoldmine
 
-__all__ = ["GoldmineDomain", "GoldmineParams", "Goldmine", "GoldmineSpec", "PRESETS"]
+__all__ = ["GoldmineDomain", "GoldmineParams", "Goldmine", "GoldmineSpec", "PRESETS", "QUIRKS"]
+
+QUIRKS = ("maql-actions-by-object",)
+"""The learners' departures of the original code that the ``quirks`` parameter can ask for."""
 
 
 @dataclass(frozen=True)
@@ -35,13 +38,25 @@ class GoldmineParams:
     """Miners, hence agents."""
     gold: int = 6
     """Gold pieces."""
+    quirks: str = ""
+    """With ``bracis2016``: the original code's departures to run, comma-separated:
+    ``maql-actions-by-object`` (its MAQL's GetGold keyed by the piece)."""
 
     def __post_init__(self) -> None:
         if self.preset not in PRESETS:
             raise ValueError(f"preset must be one of {', '.join(PRESETS)}")
+        unknown = set(self.quirk_names) - set(QUIRKS)
+        if unknown:
+            raise ValueError(f"quirks must be among {', '.join(QUIRKS)}, not {', '.join(sorted(unknown))}")
+        if self.quirk_names and self.preset != "bracis2016":
+            raise ValueError("quirks are the original code's: they go with preset bracis2016")
         for name, low, high in (("grid", 5, 64), ("miners", 1, 64), ("gold", 1, 1024)):
             if not low <= getattr(self, name) <= high:
                 raise ValueError(f"{name} must be between {low} and {high}")
+
+    @property
+    def quirk_names(self) -> tuple[str, ...]:
+        return tuple(q for q in self.quirks.split(",") if q)
 
 
 class GoldmineDomain(Domain):
@@ -50,6 +65,8 @@ class GoldmineDomain(Domain):
     name = "goldmine"
     Params = GoldmineParams
     reference = Reference("moomdp.data", "bracis2016_goldmine_summary.csv", "BRACIS 2016", (700, 1700, 5000))
+    targeted = ("get_gold", "gold")
+    """GetGold collects the lowest-id piece on the miner's cell."""
 
     def __init__(self, params: GoldmineParams = GoldmineParams(), gamma: float = 0.9) -> None:
         super().__init__(params, gamma)
@@ -66,6 +83,7 @@ class GoldmineDomain(Domain):
         self.counts = self.mdp.object_counts
         self.agents = tuple(Agent(f"miner-{i}", "miner", i, self.mdp.actions) for i in range(params.miners))
         self.abstracted = frozenset({"miner", "gold"})
+        self.quirks = frozenset(params.quirk_names)
 
     def base_state(self, rng: random.Random) -> State:
         return self.mdp.base_state(rng)
@@ -82,6 +100,9 @@ class GoldmineDomain(Domain):
 
     def render(self, state: State) -> list[str]:
         return self.mdp.render(state)
+
+    def acts_on(self, agent: Agent, own: Sequence[int], other: Sequence[int]) -> bool:
+        return tuple(own) == tuple(other)
 
     def coded(self, codec: StateCodec) -> CodedGoldmine:
         # imported here: an agent node, which never steps the domain, then never
