@@ -12,8 +12,9 @@ from test_loopback import RecordingBus
 
 from moomdp.core.config import RunConfig
 from moomdp.core.protocol import ACTION_COLUMNS, RUNNING, STATE_COLUMNS, TERMINAL, columns, decode
+from moomdp.domains.goldmine import EXAMPLE_START
 from moomdp.domains.goldmine.rules import EAST, GET_GOLD
-from moomdp.learners import qlearning
+from moomdp.learners import listed, qlearning
 from moomdp.learners.agent import LearningAgent
 from moomdp.runtime.agent_node import AgentNode
 from moomdp.runtime.component import serve
@@ -205,5 +206,55 @@ def test_maql_by_piece_is_refused_where_no_action_targets_an_object():
     assert unsupported("maql", domain) == (
         "domain pursuit: maql-actions-by-object needs a targeted action (Domain.targeted)"
     )
-    with pytest.raises(ValueError, match="go with preset bracis2016"):
-        RunConfig(algorithm="maql", domain_args={"quirks": "maql-actions-by-object"})
+    with pytest.raises(ValueError, match="quirks must be among"):
+        RunConfig(algorithm="maql", domain_args={"quirks": "maql-actions-by-piece"})
+    with pytest.raises(ValueError, match="fixed-start is a state of the 5x5 grid"):
+        RunConfig(algorithm="saql", domain_args={"quirks": "fixed-start", "grid": 6})
+
+
+# SAQL as the original single-agent code ran it (fixed-start, saql-updates-by-name)
+
+ORIGINAL_SAQL = {"quirks": "fixed-start,saql-updates-by-name"}
+
+
+def test_fixed_start_is_the_original_example_state_every_trial_and_episode():
+    domain = RunConfig(domain_args=ORIGINAL_SAQL).domain_model
+    for seed in range(3):
+        rng = random.Random(seed)
+        base = domain.base_state(rng)
+        assert base == EXAMPLE_START
+        assert [domain.episode_start(base, rng) for _ in range(3)] == [EXAMPLE_START] * 3
+
+
+def test_saql_by_name_updates_the_first_miner_that_can_make_the_move():
+    config = RunConfig(algorithm="saql", domain_args=ORIGINAL_SAQL, epsilon=1.0)
+    codec = config.domain_model.codec()
+    agent = LearningAgent(config, "saql")
+    s = codec.code(EXAMPLE_START)  # miners at (0, 1), (1, 3), (4, 1); no gold under any
+    # (miner, move) pairs as miner * 5 + move (N, S, E, W): the moves into no wall
+    available = {0, 1, 2, 6, 7, 8, 10, 11, 13}
+    # a north, south or east by anyone is miner 0's; miner 0 cannot go west, miner 1 can
+    named = {0: 0, 1: 1, 2: 2, 3: 1 * 5 + 3}
+    sent, updated = [], []
+    action = observe(agent, 0, 0, False, 0.0, RUNNING, s)
+    for k in range(1, 60):
+        before = np.array(agent.table.row_values(agent.table.lookup(0, agent.key(s))))
+        sent.append(action)
+        action = observe(agent, 0, k, False, 1.0, RUNNING, s)
+        after = np.array(agent.table.row_values(agent.table.lookup(0, agent.key(s))))
+        (changed,) = np.flatnonzero(after != before)
+        updated.append(int(changed))
+    assert set(sent) == available
+    assert updated == [named[u % 5] for u in sent]
+
+
+def test_saql_by_name_lists_getgold_once_per_piece_under_the_miner():
+    config = RunConfig(algorithm="saql", domain_args=ORIGINAL_SAQL)
+    agent = LearningAgent(config, "saql")
+    state = {"miner": [[0, 1], [2, 2], [4, 1]], "gold": [[2, 2], [1, 4], [2, 2], [2, 0], [3, 3], [4, 2]]}
+    objects = np.array([[c for cls in agent.codec.code(state).values() for c in cls]], np.uint16)
+    settings = agent.settings
+    where = (settings.target, 5, 0, settings.agents, settings.target_lo, settings.target_hi)
+    counts = [listed.entries(objects, 0, pair, agent.available, agent.acts_on, where) for pair in range(15)]
+    assert counts[0 * 5 + GET_GOLD] == 0 and counts[1 * 5 + GET_GOLD] == 2 and counts[2 * 5 + GET_GOLD] == 0
+    assert counts[0 * 5 + 3] == 0 and counts[0 * 5 + 0] == 1  # miner 0 at (0, 1): no west, a north

@@ -49,6 +49,9 @@ QUIRKS = {
     "maql-actions-by-object": "MAQL: a joint action names the object each agent's targeted action acts on "
     "in the state it is taken in (Domain.targeted; on nothing, or on the lowest-id object), and the max and "
     "argmax over a state's joint actions count only those that fit it",
+    "saql-updates-by-name": "SAQL (one agent a step): it acts over the (agent, action) pairs applicable in "
+    "a state (Domain.available), a targeted action listed once per object it acts on, and an update goes to "
+    "the first applicable pair of the same action in agent order",
 }
 """Departures from the paper's learners that a domain may ask for (``Domain.quirks``),
 to run as a published code did; each is a switch of the agents' kernels."""
@@ -132,6 +135,11 @@ def unsupported(algorithm: str, domain: Domain) -> str:
         if why:
             return f"domain {domain.name}: maql-actions-by-object {why}"
         counts = [n + domain.counts[domain.targeted[1]] for n in counts]  # type: ignore[index]
+    if algorithm == "saql" and "saql-updates-by-name" in domain.quirks:
+        why = "" if not domain.joint_central else "moves one agent a step, not all at once"
+        why = why or _targeted_unsupported(domain)
+        if why or len(set(counts)) > 1:
+            return f"domain {domain.name}: saql-updates-by-name {why or 'needs agents with the same actions'}"
     if algorithm == "maql" or (algorithm == "saql" and domain.joint_central):
         if len(set(counts)) > 1:
             return f"{algorithm} needs every agent to have the same number of actions"

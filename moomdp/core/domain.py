@@ -50,6 +50,10 @@ The contract
         the lowest-id object ``acts_on`` says the agent's object, with values ``own``,
         acts on (Goldmine's get_gold and the pieces on the miner's cell). Only a quirk
         that keys actions by their object reads it.
+    ``available(agent, action, own)`` (optional)
+        Whether ``agent`` may take ``action`` while its object has the values ``own``,
+        as an OO-MDP action's precondition says (Goldmine: not a move into a wall); every
+        action by default. Only a quirk that lists the applicable actions reads it.
     ``joint_central`` (optional)
         Whether SAQL, the one central learner, moves every agent each step over their
         joint actions, rather than one agent a step over (agent, action) pairs.
@@ -244,6 +248,21 @@ class Domain(ABC):
             return np.zeros((0, 0), np.uint8)
         mine, theirs = codec.values[agent.cls], codec.values[self.targeted[1]]
         return np.array([[self.acts_on(agent, own, other) for other in theirs] for own in mine], np.uint8)
+
+    def available(self, agent: Agent, action: int, own: Sequence[int]) -> bool:
+        """Whether ``agent`` may take ``action`` while its object has the values ``own``."""
+        return True
+
+    def available_table(self, codec: StateCodec) -> np.ndarray:
+        """:meth:`available` over codes, for the agents' kernels: ``table[k, a, own]`` is 1
+        where agent k may take its action a while its object has code ``own``."""
+        width = max(len(codec.values[a.cls]) for a in self.agents)
+        table = np.zeros((len(self.agents), max(len(a.actions) for a in self.agents), width), np.uint8)
+        for k, agent in enumerate(self.agents):
+            for action in range(len(agent.actions)):
+                for code, own in enumerate(codec.values[agent.cls]):
+                    table[k, action, code] = self.available(agent, action, own)
+        return table
 
     def coded(self, codec: StateCodec) -> CodedDynamics | None:
         """The compiled transition, if the domain has one."""

@@ -30,7 +30,7 @@ from moomdp.core.config import RunConfig
 from moomdp.core.domain import RANK_SHIFT, SIGHT_SEEN, UNSEEN_RANK
 from moomdp.core.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
 from moomdp.core.seeding import generator, numpy_generator
-from moomdp.learners import dooq, qlearning, targeted
+from moomdp.learners import dooq, listed, qlearning, targeted
 from moomdp.learners.learner import Learner, LearnerError, Observation, Setting
 from moomdp.learners.qtable import EMPTY, TABLE, QTable, add, find
 
@@ -47,14 +47,17 @@ START, END, ABSTRACT = range(3)
 IN_ORDER, MULTISET, TIES_BY_ID, SEEN_FIRST = range(4)
 # Settings.quirks: the kernels' switches for moomdp.core.algorithms.QUIRKS, but for
 # own-class-unseen-last, which is the SEEN_FIRST layout
-FIRST_VISIT, CACHE_ON_PRIOR_TIE, BLIND_RANDOM, FIRST_AGENT_LEARNS, BY_OBJECT = 1, 2, 4, 8, 16
+FIRST_VISIT, CACHE_ON_PRIOR_TIE, BLIND_RANDOM, FIRST_AGENT_LEARNS, BY_OBJECT, BY_NAME = 1, 2, 4, 8, 16, 32
 QUIRK_BITS = {
     "first-visit-reward": FIRST_VISIT,
     "cache-on-prior-tie": CACHE_ON_PRIOR_TIE,
     "blind-moves-at-random": BLIND_RANDOM,
     "maql-first-agent-learns": FIRST_AGENT_LEARNS,
     "maql-actions-by-object": BY_OBJECT,
+    "saql-updates-by-name": BY_NAME,
 }
+OWN_QUIRKS = {"maql-actions-by-object": "maql", "saql-updates-by-name": "saql"}
+"""The quirks of one learner only: the others run without them."""
 # what check_entries returns for a bad entry, as (index + 1) * len(FAULTS) + fault
 FAULTS = (
     "",
@@ -131,7 +134,7 @@ ENTRIES = Group(tuple(Entries(
 SETTINGS = Group(tuple(Settings(*[INT] * 11, FLOAT, FLOAT, FLOAT)))
 _MINE, _JOINT = array("i8", readonly=True), array("u1", 2, readonly=True)
 _TRACK, _RELEASED, _LIMITS, _VIEWS = array("i8", 2), array("b1"), array("i8"), array("i8")
-_LAYOUT, _SIGHT, _ACTS_ON = array("i8", 3), array("i4", 4), array("u1", 2)
+_LAYOUT, _SIGHT, _ACTS_ON, _AVAILABLE = array("i8", 3), array("i4", 4), array("u1", 2), array("u1", 3)
 _GENERATORS = (array("u4", 2), array("i8"))  # mt19937.streams
 _ANSWERS = (array("u1"), array("u4"))  # the actions and table sizes a tick answers with
 
@@ -278,15 +281,20 @@ class LearningAgent(TrialAgent):
     def allocate(self, config: RunConfig) -> None:
         domain, role, joint = config.domain_model, self.role, self.observes_joint
         n_agents, radix = len(domain.agents), len(domain.agents[0].actions)  # MAQL: agents alike
+        quirks = {q for q in domain.quirks if OWN_QUIRKS.get(q, self.algorithm) == self.algorithm}
         target, agents, target_lo, target_hi = -1, 0, 0, 0
         me = domain.agents[role.agents[0]]
         self.acts_on = np.zeros((0, 0), np.uint8)
-        if joint and "maql-actions-by-object" in domain.quirks:  # labels: see moomdp.learners.targeted
+        self.available = np.zeros((0, 0, 0), np.uint8)
+        if quirks & set(OWN_QUIRKS):  # see moomdp.learners.targeted and .listed
             action, cls = domain.targeted
             target, agents = me.actions.index(action), domain.column(domain.agents[0])
             target_lo, target_hi = domain.columns(cls).start, domain.columns(cls).stop
-            radix += domain.counts[cls]
             self.acts_on = domain.target_table(me, self.codec)
+        if "maql-actions-by-object" in quirks:
+            radix += domain.counts[cls]
+        if "saql-updates-by-name" in quirks:
+            self.available = domain.available_table(self.codec)
         table_actions = radix**n_agents if joint else role.n_actions
         # MAQL's rows and a joint SAQL's are sparse: a state sees a handful of its joint actions
         sparse = joint or role.joint
@@ -299,7 +307,7 @@ class LearningAgent(TrialAgent):
             radix=radix if joint else 0,
             sparse=int(sparse),
             n_table=table_actions,
-            quirks=sum(QUIRK_BITS.get(q, 0) for q in domain.quirks),
+            quirks=sum(QUIRK_BITS.get(q, 0) for q in quirks),
             target=target,
             agents=agents,
             target_lo=target_lo,
@@ -338,7 +346,7 @@ class LearningAgent(TrialAgent):
         learn_entries(
             tuple(entries), mine, NO_JOINT if joint is None else joint, self.first, self.track, self.mt,
             self.pos, self.table.arrays(), self.values, self.views, self.layout, self.sight, self.acts_on,
-            actions, sizes,
+            self.available, actions, sizes,
         )  # fmt: skip
 
     def observe(
@@ -356,7 +364,7 @@ class LearningAgent(TrialAgent):
         fault = observe_entries(
             tuple(entries), mine, NO_JOINT if joint is None else joint, self.first, self.ticks, self.released,
             self.track, self.mt, self.pos, self.table.arrays(), self.limits, self.values, self.views,
-            self.layout, self.sight, self.acts_on, actions, sizes,
+            self.layout, self.sight, self.acts_on, self.available, actions, sizes,
         )  # fmt: skip
         return self._fault(fault, entries)
 
@@ -571,11 +579,11 @@ def check_entries(entries, mine, first, tick, released, track, limits):  # fmt: 
 
 @kernel(export=(INT, (
     ENTRIES, _MINE, _JOINT, INT, INT, _RELEASED, _TRACK, *_GENERATORS, TABLE, _LIMITS, SETTINGS, _VIEWS,
-    _LAYOUT, _SIGHT, _ACTS_ON, *_ANSWERS,
+    _LAYOUT, _SIGHT, _ACTS_ON, _AVAILABLE, *_ANSWERS,
 )))  # fmt: skip
 def observe_entries(
     entries, mine, joint, first, tick, released, track, mt, pos, table, limits, settings, views, layout,
-    sight, acts_on, actions, sizes,
+    sight, acts_on, available, actions, sizes,
 ):  # fmt: skip
     """:func:`check_entries`, then :func:`learn_entries` if it passed; see
     :meth:`LearningAgent.observe`."""
@@ -583,18 +591,18 @@ def observe_entries(
     if fault == 0:
         learn_entries(
             entries, mine, joint, first, track, mt, pos, table, settings, views, layout, sight, acts_on,
-            actions, sizes,
+            available, actions, sizes,
         )  # fmt: skip
     return fault
 
 
 @kernel(export=(VOID, (
     ENTRIES, _MINE, _JOINT, INT, _TRACK, *_GENERATORS, TABLE, SETTINGS, _VIEWS, _LAYOUT, _SIGHT, _ACTS_ON,
-    *_ANSWERS,
+    _AVAILABLE, *_ANSWERS,
 )))  # fmt: skip
 def learn_entries(
-    entries, mine, joint, first, track, mt, pos, table, settings, views, layout, sight, acts_on, actions,
-    sizes,
+    entries, mine, joint, first, track, mt, pos, table, settings, views, layout, sight, acts_on, available,
+    actions, sizes,
 ):  # fmt: skip
     """See :meth:`LearningAgent.learn`; ``joint[j]`` belongs to entry ``mine[j]``."""
     trials, episode, step, evaluation, reward, done, objects = entries
@@ -604,7 +612,9 @@ def learn_entries(
         alpha, epsilon,
     ) = settings  # fmt: skip
     by_object = quirks & BY_OBJECT != 0
-    where = (target, n_moves, radix, agents, target_lo, target_hi)  # see moomdp.learners.targeted
+    by_name = quirks & BY_NAME != 0
+    # see moomdp.learners.targeted and .listed
+    where = (target, n_moves // len(available) if by_name else n_moves, radix, agents, target_lo, target_hi)
     n_agents = 0  # of a joint action index: n_table is radix ** n_agents
     while radix > 1 and radix**n_agents < n_table:
         n_agents += 1
@@ -685,6 +695,10 @@ def learn_entries(
                 action = dooq.act_on_cache(q, policy, row, learning, epsilon, n_moves, mt, pos, s)
             elif rule == OPTIMISTIC:
                 action = dooq.act(policy, row, learning, epsilon, n_moves, mt, pos, s)
+            elif by_name:
+                action = listed.act(
+                    q, row, objects, i, available, acts_on, where, learning, epsilon, n_moves, mt, pos, s
+                )
             elif by_object:
                 action = targeted.act(
                     head, links, values, row, objects, i, n_agents, acts_on, where, learning, epsilon, place,
@@ -700,6 +714,9 @@ def learn_entries(
             if learning:
                 track[s, PREV_ROW] = row
                 track[s, PREV_ACTION] = action
+                if by_name:  # the entry its update goes to
+                    named = listed.named(objects, i, action, available, acts_on, where, n_moves)
+                    track[s, PREV_ACTION] = named
                 if by_object:
                     track[s, PREV_LABELS] = targeted.labels(objects, i, n_agents, acts_on, where)
         sizes[i] = filled[s]

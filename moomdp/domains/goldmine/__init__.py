@@ -15,15 +15,19 @@ from typing import TYPE_CHECKING
 from moomdp.core.codec import StateCodec
 from moomdp.core.domain import Agent, Domain, Reference
 from moomdp.core.formalism import State
-from moomdp.domains.goldmine.rules import PRESETS, Goldmine, GoldmineSpec
+from moomdp.domains.goldmine.rules import PRESETS, SIDES, Goldmine, GoldmineSpec
 
 if TYPE_CHECKING:
     from moomdp.domains.goldmine.coded import CodedGoldmine
 
 __all__ = ["GoldmineDomain", "GoldmineParams", "Goldmine", "GoldmineSpec", "PRESETS", "QUIRKS"]
 
-QUIRKS = ("maql-actions-by-object",)
-"""The learners' departures of the original code that the ``quirks`` parameter can ask for."""
+QUIRKS = ("fixed-start", "maql-actions-by-object", "saql-updates-by-name")
+"""The original code's departures that the ``quirks`` parameter can ask for: the domain's
+``fixed-start``, and learners' quirks (``moomdp.core.algorithms.QUIRKS``)."""
+EXAMPLE_START = {"miner": [[0, 1], [1, 3], [4, 1]], "gold": [[1, 0], [1, 4], [2, 0], [2, 2], [3, 3], [4, 2]]}
+"""The original single-agent code's example state, where its every SAQL trial and
+episode started (fixed-start)."""
 
 
 @dataclass(frozen=True)
@@ -39,8 +43,10 @@ class GoldmineParams:
     gold: int = 6
     """Gold pieces."""
     quirks: str = ""
-    """With ``bracis2016``: the original code's departures to run, comma-separated:
-    ``maql-actions-by-object`` (its MAQL's GetGold keyed by the piece)."""
+    """The original code's departures to run, comma-separated: ``fixed-start`` (every
+    trial and episode from one example state, never permuted), ``maql-actions-by-object``
+    (MAQL's GetGold keyed by the piece), ``saql-updates-by-name`` (SAQL over the applicable
+    actions, each update to the first of the same name); see docs/experiment."""
 
     def __post_init__(self) -> None:
         if self.preset not in PRESETS:
@@ -48,8 +54,8 @@ class GoldmineParams:
         unknown = set(self.quirk_names) - set(QUIRKS)
         if unknown:
             raise ValueError(f"quirks must be among {', '.join(QUIRKS)}, not {', '.join(sorted(unknown))}")
-        if self.quirk_names and self.preset != "bracis2016":
-            raise ValueError("quirks are the original code's: they go with preset bracis2016")
+        if "fixed-start" in self.quirk_names and (self.grid, self.miners, self.gold) != (5, 3, 6):
+            raise ValueError("fixed-start is a state of the 5x5 grid with 3 miners and 6 gold pieces")
         for name, low, high in (("grid", 5, 64), ("miners", 1, 64), ("gold", 1, 1024)):
             if not low <= getattr(self, name) <= high:
                 raise ValueError(f"{name} must be between {low} and {high}")
@@ -83,13 +89,16 @@ class GoldmineDomain(Domain):
         self.counts = self.mdp.object_counts
         self.agents = tuple(Agent(f"miner-{i}", "miner", i, self.mdp.actions) for i in range(params.miners))
         self.abstracted = frozenset({"miner", "gold"})
-        self.quirks = frozenset(params.quirk_names)
+        self.quirks = frozenset(params.quirk_names) - {"fixed-start"}
+        self.fixed_start = "fixed-start" in params.quirk_names
 
     def base_state(self, rng: random.Random) -> State:
+        if self.fixed_start:
+            return {name: [list(o) for o in objs] for name, objs in EXAMPLE_START.items()}
         return self.mdp.base_state(rng)
 
     def episode_start(self, base: State, rng: random.Random) -> State:
-        start = self.mdp.episode_start(base, rng)
+        start = base if self.fixed_start else self.mdp.episode_start(base, rng)
         return {name: [list(o) for o in objs] for name, objs in start.items()}
 
     def step(self, state: State, joint: Sequence[int | None], rng: random.Random) -> float:
@@ -103,6 +112,10 @@ class GoldmineDomain(Domain):
 
     def acts_on(self, agent: Agent, own: Sequence[int], other: Sequence[int]) -> bool:
         return tuple(own) == tuple(other)
+
+    def available(self, agent: Agent, action: int, own: Sequence[int]) -> bool:
+        """A move into a wall or the border is not available."""
+        return action >= len(SIDES) or (*own, SIDES[action]) not in self.mdp.blocked
 
     def coded(self, codec: StateCodec) -> CodedGoldmine:
         # imported here: an agent node, which never steps the domain, then never

@@ -140,6 +140,8 @@ class Goldmine(MOOMDP):
             piece[0] = piece[1] = -1
             return "gold"
 
+        self.blocked = frozenset(blocked)
+        """The (x, y, side) edges a move cannot cross: walls and the border."""
         rules = []
         for action, side in zip((NORTH, SOUTH, EAST, WEST), SIDES):
             term = touch(side)
