@@ -258,3 +258,15 @@ def test_saql_by_name_lists_getgold_once_per_piece_under_the_miner():
     counts = [listed.entries(objects, 0, pair, agent.available, agent.acts_on, where) for pair in range(15)]
     assert counts[0 * 5 + GET_GOLD] == 0 and counts[1 * 5 + GET_GOLD] == 2 and counts[2 * 5 + GET_GOLD] == 0
     assert counts[0 * 5 + 3] == 0 and counts[0 * 5 + 0] == 1  # miner 0 at (0, 1): no west, a north
+
+
+@pytest.mark.parametrize(("quirks", "learns"), [("", False), ("maql-learns-in-evaluations", True)])
+def test_maql_learns_in_evaluations_only_with_the_quirk(quirks, learns):
+    config = RunConfig(algorithm="maql", domain_args={"preset": "bracis2016", "quirks": quirks}, epsilon=1.0)
+    codec = config.domain_model.codec()
+    agent = LearningAgent(config, "miner-1")
+    s = codec.code({"miner": [(0, 0), (1, 1), (2, 2)], "gold": gold_on_first_miner(2)})
+    for k in range(20):
+        observe(agent, 0, k, True, 0.0, RUNNING, s, joint=(0, 0, 0))
+    observe(agent, 0, 20, True, 10.0, TERMINAL, s, joint=(GET_GOLD, EAST, 0))
+    assert (agent.table.entries[0] > 0) == learns

@@ -52,6 +52,8 @@ QUIRKS = {
     "saql-updates-by-name": "SAQL (one agent a step): it acts over the (agent, action) pairs applicable in "
     "a state (Domain.available), a targeted action listed once per object it acts on, and an update goes to "
     "the first applicable pair of the same action in agent order",
+    "maql-learns-in-evaluations": "MAQL updates its table in evaluation episodes too, which only stop "
+    "exploring",
 }
 """Departures from the paper's learners that a domain may ask for (``Domain.quirks``),
 to run as a published code did; each is a switch of the agents' kernels."""

@@ -47,7 +47,15 @@ START, END, ABSTRACT = range(3)
 IN_ORDER, MULTISET, TIES_BY_ID, SEEN_FIRST = range(4)
 # Settings.quirks: the kernels' switches for moomdp.core.algorithms.QUIRKS, but for
 # own-class-unseen-last, which is the SEEN_FIRST layout
-FIRST_VISIT, CACHE_ON_PRIOR_TIE, BLIND_RANDOM, FIRST_AGENT_LEARNS, BY_OBJECT, BY_NAME = 1, 2, 4, 8, 16, 32
+FIRST_VISIT, CACHE_ON_PRIOR_TIE, BLIND_RANDOM, FIRST_AGENT_LEARNS, BY_OBJECT, BY_NAME, IN_EVALUATIONS = (
+    1,
+    2,
+    4,
+    8,
+    16,
+    32,
+    64,
+)
 QUIRK_BITS = {
     "first-visit-reward": FIRST_VISIT,
     "cache-on-prior-tie": CACHE_ON_PRIOR_TIE,
@@ -55,8 +63,11 @@ QUIRK_BITS = {
     "maql-first-agent-learns": FIRST_AGENT_LEARNS,
     "maql-actions-by-object": BY_OBJECT,
     "saql-updates-by-name": BY_NAME,
+    "maql-learns-in-evaluations": IN_EVALUATIONS,
 }
-OWN_QUIRKS = {"maql-actions-by-object": "maql", "saql-updates-by-name": "saql"}
+OWN_QUIRKS = {
+    "maql-actions-by-object": "maql", "saql-updates-by-name": "saql", "maql-learns-in-evaluations": "maql",
+}  # fmt: skip
 """The quirks of one learner only: the others run without them."""
 # what check_entries returns for a bad entry, as (index + 1) * len(FAULTS) + fault
 FAULTS = (
@@ -286,7 +297,7 @@ class LearningAgent(TrialAgent):
         me = domain.agents[role.agents[0]]
         self.acts_on = np.zeros((0, 0), np.uint8)
         self.available = np.zeros((0, 0, 0), np.uint8)
-        if quirks & set(OWN_QUIRKS):  # see moomdp.learners.targeted and .listed
+        if quirks & {"maql-actions-by-object", "saql-updates-by-name"}:  # see learners.targeted, .listed
             action, cls = domain.targeted
             target, agents = me.actions.index(action), domain.column(domain.agents[0])
             target_lo, target_hi = domain.columns(cls).start, domain.columns(cls).stop
@@ -613,6 +624,7 @@ def learn_entries(
     ) = settings  # fmt: skip
     by_object = quirks & BY_OBJECT != 0
     by_name = quirks & BY_NAME != 0
+    learns_in_evaluations = quirks & IN_EVALUATIONS != 0
     # see moomdp.learners.targeted and .listed
     where = (target, n_moves // len(available) if by_name else n_moves, radix, agents, target_lo, target_hi)
     n_agents = 0  # of a joint action index: n_table is radix ** n_agents
@@ -628,7 +640,8 @@ def learn_entries(
         i = mine[j]
         s = np.int64(trials[i]) - first
         seen = kappa(objects, i, views, layout, sight, key)
-        learning = evaluation[i] == 0
+        explore = evaluation[i] == 0
+        learning = explore or learns_in_evaluations
         if step[i] == 0:
             track[s, PREV_ROW] = EMPTY
         track[s, EPISODE] = episode[i]
@@ -692,24 +705,24 @@ def learn_entries(
             if rule == RANDOM or at_random or (quirks & BLIND_RANDOM and rule == OPTIMISTIC and seen == 0):
                 action = mt19937.below(mt, pos, s, n_moves)
             elif rule == OPTIMISTIC and on_prior_tie:
-                action = dooq.act_on_cache(q, policy, row, learning, epsilon, n_moves, mt, pos, s)
+                action = dooq.act_on_cache(q, policy, row, explore, epsilon, n_moves, mt, pos, s)
             elif rule == OPTIMISTIC:
-                action = dooq.act(policy, row, learning, epsilon, n_moves, mt, pos, s)
+                action = dooq.act(policy, row, explore, epsilon, n_moves, mt, pos, s)
             elif by_name:
                 action = listed.act(
-                    q, row, objects, i, available, acts_on, where, learning, epsilon, n_moves, mt, pos, s
+                    q, row, objects, i, available, acts_on, where, explore, epsilon, n_moves, mt, pos, s
                 )
             elif by_object:
                 action = targeted.act(
-                    head, links, values, row, objects, i, n_agents, acts_on, where, learning, epsilon, place,
+                    head, links, values, row, objects, i, n_agents, acts_on, where, explore, epsilon, place,
                     mt, pos, s,
                 )  # fmt: skip
             elif sparse:
                 action = qlearning.sparse_act(
-                    head, links, values, n_table, row, learning, epsilon, n_moves, place, mt, pos, s
+                    head, links, values, n_table, row, explore, epsilon, n_moves, place, mt, pos, s
                 )
             else:
-                action = qlearning.act(q, row, learning, epsilon, n_moves, place, mt, pos, s)
+                action = qlearning.act(q, row, explore, epsilon, n_moves, place, mt, pos, s)
             actions[i] = action
             if learning:
                 track[s, PREV_ROW] = row

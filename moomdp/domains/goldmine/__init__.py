@@ -22,7 +22,7 @@ if TYPE_CHECKING:
 
 __all__ = ["GoldmineDomain", "GoldmineParams", "Goldmine", "GoldmineSpec", "PRESETS", "QUIRKS"]
 
-QUIRKS = ("fixed-start", "maql-actions-by-object", "saql-updates-by-name")
+QUIRKS = ("fixed-start", "maql-actions-by-object", "maql-learns-in-evaluations", "saql-updates-by-name")
 """The original code's departures that the ``quirks`` parameter can ask for: the domain's
 ``fixed-start``, and learners' quirks (``moomdp.core.algorithms.QUIRKS``)."""
 EXAMPLE_START = {"miner": [[0, 1], [1, 3], [4, 1]], "gold": [[1, 0], [1, 4], [2, 0], [2, 2], [3, 3], [4, 2]]}
@@ -45,8 +45,9 @@ class GoldmineParams:
     quirks: str = ""
     """The original code's departures to run, comma-separated: ``fixed-start`` (every
     trial and episode from one example state, never permuted), ``maql-actions-by-object``
-    (MAQL's GetGold keyed by the piece), ``saql-updates-by-name`` (SAQL over the applicable
-    actions, each update to the first of the same name); see docs/experiment."""
+    (MAQL's GetGold keyed by the piece), ``maql-learns-in-evaluations``,
+    ``saql-updates-by-name`` (SAQL over the applicable actions, each update to the first of
+    the same name); see docs/experiment/original.md."""
 
     def __post_init__(self) -> None:
         if self.preset not in PRESETS:
