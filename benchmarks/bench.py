@@ -11,10 +11,12 @@
    echo processes and back (a step's fan-out and fan-in, with no work in it);
 2. the distributed step latency with K = 1 (one trial per message) and its ratio to
    that floor and to the fan-out;
-3. environment steps per second, loopback and distributed, K = 1 and K = 70, and the
-   distributed / loopback ratio: the median of rounds that alternate the two modes,
-   since a shared machine's load changes within minutes; and one trial's rates over
-   those of the plain-Python DOO-Q of ``plain_dooq.py``, run in the same rounds;
+3. environment steps per second, loopback and distributed, K = 1 and K = 70, of
+   Goldmine and of Predator-Prey (a domain whose compiled step draws the preys' moves,
+   and whose agents see through sight tables), and the distributed / loopback ratio:
+   the median of rounds that alternate the two modes, since a shared machine's load
+   changes within minutes; and one Goldmine trial's rates over those of the
+   plain-Python DOO-Q of ``plain_dooq.py``, run in the same rounds;
 4. the peak memory of every process of a distributed 5000-episode DOO-Q trial: RSS,
    and PSS and private (USS), as RSS counts every shared library page in full. The
    agents run the kernels compiled ahead of time when they are built (the line says);
@@ -260,36 +262,40 @@ def main() -> None:
     print(f"   to three processes and back, as a step's messages go: {fan_out * 1e3:.3f} ms")
 
     rounds = 1 if quick else 3
+    episodes = {1: 30 if quick else 100, 70: 5 if quick else 20}
     configs = {
-        1: RunConfig(trials=1, episodes=30 if quick else 100),
-        70: RunConfig(trials=70, episodes=5 if quick else 20),
+        (domain, k): RunConfig(domain=domain, trials=k, episodes=n)
+        for domain in ("goldmine", "predator-prey")
+        for k, n in episodes.items()
     }
-    loopback(RunConfig(trials=1, episodes=2))  # loads the kernels, which the first round would pay for
-    # per K, one (loopback, distributed) pair of rates per round; per round, the plain script's
-    rates: dict[int, list[tuple[float, float]]] = {k: [] for k in configs}
+    for domain in ("goldmine", "predator-prey"):  # loads the kernels, which the first round would pay for
+        loopback(RunConfig(domain=domain, trials=1, episodes=2))
+    # per (domain, K), one (loopback, distributed) pair of rates per round; per round, the plain script's
+    rates: dict[tuple[str, int], list[tuple[float, float]]] = {k: [] for k in configs}
     plain = []
     for _ in range(rounds):
         for k, c in configs.items():
             rates[k].append((loopback(c)["env_steps_per_second"], distributed(c)["env_steps_per_second"]))
         steps, seconds = plain_dooq.run(300 if quick else 2000, seed=1)
         plain.append(steps / seconds)
-    latency = 1 / statistics.median(d for _, d in rates[1])
+    latency = 1 / statistics.median(d for _, d in rates["goldmine", 1])
     print(
-        f"2. distributed step latency, K = 1: {latency * 1e3:.3f} ms = {latency / floor:.1f} x the floor"
-        f" ({latency / fan_out:.1f} x the fan-out)"
+        f"2. distributed step latency, Goldmine, K = 1: {latency * 1e3:.3f} ms = {latency / floor:.1f} x"
+        f" the floor ({latency / fan_out:.1f} x the fan-out)"
     )
     print(f"3. env steps/s, medians of {rounds} rounds, each running loopback then distributed")
-    print("   K        loopback   distributed   distributed/loopback (per round)")
-    for k, runs in rates.items():
+    print("   domain          K        loopback   distributed   distributed/loopback (per round)")
+    for (domain, k), runs in rates.items():
         loop, dist = statistics.median(r for r, _ in runs), statistics.median(d for _, d in runs)
         ratio = statistics.median(d / r for r, d in runs)
         each = ", ".join(f"{d / r:.2f}" for r, d in runs)
-        print(f"   {k:<3} {loop:>13,.0f}  {dist:>12,.0f}   {ratio:>6.2f} ({each})", flush=True)
+        print(f"   {domain:<15} {k:<3} {loop:>13,.0f}  {dist:>12,.0f}   {ratio:>6.2f} ({each})", flush=True)
     for mode, i in (("loopback", 0), ("distributed", 1)):
-        each = [r[i] / p for r, p in zip(rates[1], plain)]
+        each = [r[i] / p for r, p in zip(rates["goldmine", 1], plain)]
         print(
-            f"   K = 1 {mode} / the plain script (benchmarks/plain_dooq.py, {statistics.median(plain):,.0f}"
-            f" steps/s): {statistics.median(each):.3f} ({', '.join(f'{x:.3f}' for x in each)})"
+            f"   Goldmine, K = 1, {mode} / the plain script (benchmarks/plain_dooq.py,"
+            f" {statistics.median(plain):,.0f} steps/s): {statistics.median(each):.3f}"
+            f" ({', '.join(f'{x:.3f}' for x in each)})"
         )
 
     peaks: dict[str, dict[str, int]] = {}
