@@ -50,8 +50,9 @@ holds a core the run beside it could use (docs/performance.md has the figures)."
 
 CHECKED = (
     "## What was checked\n\n"
-    "What was run to explain the SAQL and MAQL gaps, and what each gave, is in the project's\n"
-    "docs/experiment/checked.md.\n"
+    "The SAQL and MAQL gaps are the original code's artefacts: the project's\n"
+    "docs/experiment/original.md runs each as a switch and measures what it accounts for;\n"
+    "docs/experiment/checked.md has the causes ruled out before.\n"
 )
 
 
