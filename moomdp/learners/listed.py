@@ -21,6 +21,7 @@ import numpy as np
 from moomdp.core import mt19937
 from moomdp.core.compiled import kernel
 from moomdp.learners.qtable import EMPTY
+from moomdp.learners.targeted import acted_on
 
 
 @kernel(inline=True)
@@ -33,13 +34,7 @@ def entries(
     own = objects[i, agents + agent]
     if not available[agent, action, own]:
         return 0
-    if action != target:
-        return 1
-    n = 0
-    for o in range(lo, hi):
-        if acts_on[own, objects[i, o]]:
-            n += 1
-    return n
+    return 1 if action != target else acted_on(objects, i, agent, acts_on, where)
 
 
 @kernel(inline=True)

@@ -185,12 +185,12 @@ def _any_fitting(
     target, plain, radix, agents, lo, hi = where
     total = 1
     for k in range(n_agents):
-        total *= plain - 1 + max(1, _acted_on(objects, i, k, acts_on, where))
+        total *= plain - 1 + max(1, acted_on(objects, i, k, acts_on, where))
     draw = mt19937.below(mt, pos, stream, total)
     index = 0
     place = 1
     for k in range(n_agents - 1, -1, -1):
-        n_on = _acted_on(objects, i, k, acts_on, where)
+        n_on = acted_on(objects, i, k, acts_on, where)
         options = plain - 1 + max(1, n_on)
         c = draw % options
         draw //= options
@@ -206,7 +206,7 @@ def _any_fitting(
 
 
 @kernel(inline=True)
-def _acted_on(objects: np.ndarray, i: int, agent: int, acts_on: np.ndarray, where: tuple) -> int:
+def acted_on(objects: np.ndarray, i: int, agent: int, acts_on: np.ndarray, where: tuple) -> int:
     """How many objects of the targeted class agent ``agent`` acts on in entry ``i``."""
     agents, lo, hi = where[3], where[4], where[5]
     own = objects[i, agents + agent]
