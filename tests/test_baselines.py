@@ -11,7 +11,7 @@ from learners import observe, rows, stream
 from test_loopback import RecordingBus
 
 from moomdp.core.config import RunConfig
-from moomdp.core.protocol import ACTION_COLUMNS, RUNNING, STATE_COLUMNS, TERMINAL, columns, decode
+from moomdp.core.protocol import ACTION_COLUMNS, RUNNING, STATE_COLUMNS, TERMINAL, TRUNCATED, columns, decode
 from moomdp.domains.goldmine import EXAMPLE_START
 from moomdp.domains.goldmine.rules import EAST, GET_GOLD
 from moomdp.learners import listed, qlearning
@@ -19,6 +19,7 @@ from moomdp.learners.agent import LearningAgent
 from moomdp.runtime.agent_node import AgentNode
 from moomdp.runtime.component import serve
 from moomdp.runtime.env_server import EnvServer
+from moomdp.runtime.episode import Environments
 from moomdp.runtime.orchestrator import Orchestrator
 
 
@@ -270,3 +271,28 @@ def test_maql_learns_in_evaluations_only_with_the_quirk(quirks, learns):
         observe(agent, 0, k, True, 0.0, RUNNING, s, joint=(0, 0, 0))
     observe(agent, 0, 20, True, 10.0, TERMINAL, s, joint=(GET_GOLD, EAST, 0))
     assert (agent.table.entries[0] > 0) == learns
+
+
+@pytest.mark.parametrize("resumes", [False, True])
+def test_a_learning_episode_after_a_capped_evaluation_resumes_there_only_with_the_quirk(resumes):
+    quirks = "fixed-start,resume-after-capped-evaluation" if resumes else "fixed-start"
+    domain = RunConfig(domain_args={"quirks": quirks}).domain_model
+    envs = Environments(domain, 0.9, 0, 0, 1, 1)
+    envs.new_trial(0)
+    envs.start(0, 0, True, 2)  # an evaluation capped at 2 steps
+    north = np.full((1, 3), 0, np.int64)
+    for _ in range(2):
+        envs.act(np.arange(1), north)
+    assert envs.done[0] == TRUNCATED
+    stopped = envs.state(0)
+    assert stopped != EXAMPLE_START
+    snap = envs.snapshot(0)  # a checkpoint between the two keeps where it stopped
+    again = Environments(domain, 0.9, 0, 0, 1, 1)
+    again.restore(0, snap)
+    for e in (envs, again):
+        e.start(0, 1, False, 0)
+        assert e.state(0) == (stopped if resumes else EXAMPLE_START)
+    envs.done[0] = TERMINAL  # after an evaluation that ended in a terminal state: a fresh start
+    envs.evaluation[0] = True
+    envs.start(0, 2, False, 0)
+    assert envs.state(0) == EXAMPLE_START

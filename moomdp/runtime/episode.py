@@ -96,8 +96,11 @@ class Environments:
             raise ValueError(
                 f"trial {self.first + slot}: episode {episode} does not follow {self.episode[slot]}"
             )
+        resume = self.domain.resumes_after_cap and self.evaluation[slot] and self.done[slot] == TRUNCATED
         if evaluation and self.starts is not None:
             self._store(slot, self.starts.start(self.first + slot % self.period, episode, place))
+        elif resume and not evaluation:
+            pass  # where the evaluation stopped
         else:
             self._store(slot, self.domain.episode_start(self.base[slot], self._rng(slot)))
             self._keep(slot)
@@ -116,14 +119,23 @@ class Environments:
         return {name: [list(o) for o in objs] for name, objs in decoded.items()}
 
     def snapshot(self, slot: int) -> dict:
-        """Between episodes: which one was last, and the generator."""
-        return {"episode": int(self.episode[slot]), "rng": self._rng(slot).getstate()}
+        """Between episodes: which one was last, and the generator (and, for a domain
+        that resumes after a capped evaluation, how and where the last one ended)."""
+        snap = {"episode": int(self.episode[slot]), "rng": self._rng(slot).getstate()}
+        if self.domain.resumes_after_cap:
+            snap["ended"] = [int(self.done[slot]), bool(self.evaluation[slot])]
+            snap["objects"] = {name: codes[slot].tolist() for name, codes in self.objects.items()}
+        return snap
 
     def restore(self, slot: int, snap: dict) -> None:
         self.new_trial(slot)
         self.rngs[slot].setstate(snap["rng"])
         self._keep(slot)
         self.episode[slot] = snap["episode"]
+        if self.domain.resumes_after_cap:
+            self.done[slot], self.evaluation[slot] = snap["ended"]
+            for name, codes in snap["objects"].items():
+                self.objects[name][slot] = codes
 
     def entries(self, slots: np.ndarray) -> tuple[dict[str, bytes], dict[str, bytes]]:
         """The state message's columns and objects for the trials ``slots``, in order."""

@@ -22,9 +22,14 @@ if TYPE_CHECKING:
 
 __all__ = ["GoldmineDomain", "GoldmineParams", "Goldmine", "GoldmineSpec", "PRESETS", "QUIRKS"]
 
-QUIRKS = ("fixed-start", "maql-actions-by-object", "maql-learns-in-evaluations", "saql-updates-by-name")
+QUIRKS = (
+    "fixed-start", "resume-after-capped-evaluation", "maql-actions-by-object", "maql-learns-in-evaluations",
+    "saql-updates-by-name",
+)  # fmt: skip
 """The original code's departures that the ``quirks`` parameter can ask for: the domain's
-``fixed-start``, and learners' quirks (``moomdp.core.algorithms.QUIRKS``)."""
+``fixed-start`` and ``resume-after-capped-evaluation``, and learners' quirks
+(``moomdp.core.algorithms.QUIRKS``)."""
+DOMAIN_QUIRKS = frozenset({"fixed-start", "resume-after-capped-evaluation"})
 EXAMPLE_START = {"miner": [[0, 1], [1, 3], [4, 1]], "gold": [[1, 0], [1, 4], [2, 0], [2, 2], [3, 3], [4, 2]]}
 """The original single-agent code's example state, where its every SAQL trial and
 episode started (fixed-start)."""
@@ -44,7 +49,9 @@ class GoldmineParams:
     """Gold pieces."""
     quirks: str = ""
     """The original code's departures to run, comma-separated: ``fixed-start`` (every
-    trial and episode from one example state, never permuted), ``maql-actions-by-object``
+    trial and episode from one example state, never permuted),
+    ``resume-after-capped-evaluation`` (a learning episode after an evaluation episode cut
+    by the cap starts where it stopped), ``maql-actions-by-object``
     (MAQL's GetGold keyed by the piece), ``maql-learns-in-evaluations``,
     ``saql-updates-by-name`` (SAQL over the applicable actions, each update to the first of
     the same name); see docs/experiment/original.md."""
@@ -90,8 +97,9 @@ class GoldmineDomain(Domain):
         self.counts = self.mdp.object_counts
         self.agents = tuple(Agent(f"miner-{i}", "miner", i, self.mdp.actions) for i in range(params.miners))
         self.abstracted = frozenset({"miner", "gold"})
-        self.quirks = frozenset(params.quirk_names) - {"fixed-start"}
+        self.quirks = frozenset(params.quirk_names) - DOMAIN_QUIRKS
         self.fixed_start = "fixed-start" in params.quirk_names
+        self.resumes_after_cap = "resume-after-capped-evaluation" in params.quirk_names
 
     def base_state(self, rng: random.Random) -> State:
         if self.fixed_start:
