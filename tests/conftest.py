@@ -1,3 +1,4 @@
+import fcntl
 import os
 import subprocess
 import sys
@@ -42,6 +43,21 @@ def one_line_error(proc: subprocess.CompletedProcess | subprocess.Popen, stderr:
     lines = [line for line in stderr.splitlines() if "error" in line]
     assert lines, stderr
     return lines[-1]
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels(tmp_path_factory):
+    """Compile the kernels into numba's on-disk cache once, before any test starts a
+    process: the test workers would otherwise each compile them at the same time, a
+    minute each on a cold cache, inside the tests' timeouts. One worker compiles while
+    the others wait for it, then load the cache."""
+    shared = tmp_path_factory.getbasetemp().parent  # one directory for every worker
+    with open(shared / "kernels.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        out = shared / "kernels"
+        done = moomdp("run", "--loopback", "--trials", "1", "--episodes", "2", "--eval-every", "1",
+                      "--out", str(out), timeout=900)  # fmt: skip
+        assert done.returncode == 0, done.stderr
 
 
 _LOOPBACK: dict[tuple[str, ...], str] = {}

@@ -11,7 +11,8 @@ north. The other entries stay 0 and still take part in the greedy choice.
 
 The table's rows are dense over the (agent, action) pairs, agent after agent; ``where`` is
 the tuple (target, plain, radix, agents, lo, hi) of :mod:`moomdp.learners.targeted`, plain
-being each agent's actions.
+being each agent's actions. As in :mod:`moomdp.learners.targeted`, the functions the
+agents' kernels call are compiled on their own.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ def entries(
     return 1 if action != target else acted_on(objects, i, agent, acts_on, where)
 
 
-@kernel(inline=True)
+@kernel
 def named(
     objects: np.ndarray, i: int, pair: int, available: np.ndarray, acts_on: np.ndarray, where: tuple, n: int
 ) -> int:
@@ -50,7 +51,7 @@ def named(
     return pair
 
 
-@kernel(inline=True)
+@kernel
 def act(
     q: np.ndarray,
     row: int,

@@ -10,7 +10,9 @@ The label of a joint action taken in s is read from s; the max and the argmax ov
 state's joint actions count only those that fit it: a label ``plain + o`` only while
 object o is one the agent acts on, the bare targeted action only while there is none.
 The table's rows are sparse (:mod:`moomdp.learners.qtable`); an entry never updated
-counts as 0.
+counts as 0. The functions the agents' kernels call are compiled on their own, not
+inlined into them: only a run with the quirk reaches them, and inlined they would double
+the kernels' compile time for every run.
 
 ``where`` is the tuple (target, plain, radix, agents, lo, hi): the targeted action, the
 agent's actions, the labels per agent, the first column of the agents' objects (one
@@ -38,7 +40,7 @@ def own_label(objects: np.ndarray, i: int, agent: int, acts_on: np.ndarray, wher
     return target
 
 
-@kernel(inline=True)
+@kernel
 def labels(objects: np.ndarray, i: int, n_agents: int, acts_on: np.ndarray, where: tuple) -> int:
     """Every agent's targeted-action label in entry ``i``'s state, as one joint index."""
     radix = where[2]
@@ -48,7 +50,7 @@ def labels(objects: np.ndarray, i: int, n_agents: int, acts_on: np.ndarray, wher
     return index
 
 
-@kernel(inline=True)
+@kernel
 def label_joint(joint: np.ndarray, j: int, targets: int, n_table: int, where: tuple) -> int:
     """The labelled index of the joint action ``joint[j]`` (each agent's own action)
     taken in a state whose targeted-action labels were ``targets`` (:func:`labels`)."""
@@ -79,7 +81,7 @@ def fits(objects: np.ndarray, i: int, n_agents: int, index: int, acts_on: np.nda
     return True
 
 
-@kernel(inline=True)
+@kernel
 def fit_max(
     head: np.ndarray,
     links: np.ndarray,
@@ -139,7 +141,7 @@ def fit_greedy(
     return EMPTY
 
 
-@kernel(inline=True)
+@kernel
 def act(
     head: np.ndarray,
     links: np.ndarray,
