@@ -48,13 +48,7 @@ IN_ORDER, MULTISET, TIES_BY_ID, SEEN_FIRST = range(4)
 # Settings.quirks: the kernels' switches for moomdp.core.algorithms.QUIRKS, but for
 # own-class-unseen-last, which is the SEEN_FIRST layout
 FIRST_VISIT, CACHE_ON_PRIOR_TIE, BLIND_RANDOM, FIRST_AGENT_LEARNS, BY_OBJECT, BY_NAME, IN_EVALUATIONS = (
-    1,
-    2,
-    4,
-    8,
-    16,
-    32,
-    64,
+    1 << bit for bit in range(7)
 )
 QUIRK_BITS = {
     "first-visit-reward": FIRST_VISIT,

@@ -124,21 +124,36 @@ def fit_greedy(
     best = fit_max(head, links, values, row, objects, i, n_agents, acts_on, where)
     if best == 0.0:
         return _any_fitting(objects, i, n_agents, acts_on, where, mt, pos, stream)
-    ties = 0
-    entry = head[row]
-    while entry != EMPTY:
-        if values[entry] == best and fits(objects, i, n_agents, links[entry, ACTION], acts_on, where):
-            ties += 1
-        entry = links[entry, NEXT]
+    ties = -_best_fitting(head, links, values, row, objects, i, n_agents, acts_on, where, best, -1)
     pick = 0 if ties == 1 else mt19937.below(mt, pos, stream, ties)
+    return _best_fitting(head, links, values, row, objects, i, n_agents, acts_on, where, best, pick)
+
+
+@kernel(inline=True)
+def _best_fitting(
+    head: np.ndarray,
+    links: np.ndarray,
+    values: np.ndarray,
+    row: int,
+    objects: np.ndarray,
+    i: int,
+    n_agents: int,
+    acts_on: np.ndarray,
+    where: tuple,
+    best: float,
+    nth: int,
+) -> int:
+    """The ``nth`` (from 0) fitting joint action of value ``best`` in the row, or minus
+    how many there are when ``nth`` is -1 or past them."""
+    found = 0
     entry = head[row]
     while entry != EMPTY:
         if values[entry] == best and fits(objects, i, n_agents, links[entry, ACTION], acts_on, where):
-            if pick == 0:
+            if found == nth:
                 return links[entry, ACTION]
-            pick -= 1
+            found += 1
         entry = links[entry, NEXT]
-    return EMPTY
+    return -found
 
 
 @kernel
