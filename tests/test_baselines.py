@@ -12,6 +12,7 @@ from test_loopback import RecordingBus
 
 from moomdp.core.config import RunConfig
 from moomdp.core.protocol import ACTION_COLUMNS, RUNNING, STATE_COLUMNS, TERMINAL, TRUNCATED, columns, decode
+from moomdp.core.schedule import trial_schedule
 from moomdp.domains.goldmine import EXAMPLE_START
 from moomdp.domains.goldmine.rules import EAST, GET_GOLD
 from moomdp.learners import listed, qlearning
@@ -274,8 +275,8 @@ def test_maql_learns_in_evaluations_only_with_the_quirk(quirks, learns):
 
 
 @pytest.mark.parametrize("resumes", [False, True])
-def test_a_learning_episode_after_a_capped_evaluation_resumes_there_only_with_the_quirk(resumes):
-    quirks = "fixed-start,resume-after-capped-evaluation" if resumes else "fixed-start"
+def test_a_learning_episode_after_an_evaluation_starts_where_it_stopped_only_with_the_quirk(resumes):
+    quirks = "fixed-start,resume-after-evaluation" if resumes else "fixed-start"
     domain = RunConfig(domain_args={"quirks": quirks}).domain_model
     envs = Environments(domain, 0.9, 0, 0, 1, 1)
     envs.new_trial(0)
@@ -291,8 +292,37 @@ def test_a_learning_episode_after_a_capped_evaluation_resumes_there_only_with_th
     again.restore(0, snap)
     for e in (envs, again):
         e.start(0, 1, False, 0)
-        assert e.state(0) == (stopped if resumes else EXAMPLE_START)
-    envs.done[0] = TERMINAL  # after an evaluation that ended in a terminal state: a fresh start
-    envs.evaluation[0] = True
-    envs.start(0, 2, False, 0)
-    assert envs.state(0) == EXAMPLE_START
+        assert (e.state(0), e.done[0]) == (stopped if resumes else EXAMPLE_START, RUNNING)
+    # an evaluation that ends in the terminal state: the learning episode after it starts
+    # there, and so has ended before its first step
+    envs.done[0] = TERMINAL
+    envs.start(0, 2, True, 0)
+    envs.act(np.arange(1), north)
+    envs.done[0] = TERMINAL
+    ended = envs.state(0)
+    envs.start(0, 3, False, 0)
+    assert (envs.state(0), envs.done[0]) == ((ended, TERMINAL) if resumes else (EXAMPLE_START, RUNNING))
+    assert envs.step[0] == 0 and envs.episode[0] == 3
+
+
+def test_the_original_schedule_evaluates_early_and_learns_nothing_after_a_terminal_evaluation():
+    bus = RecordingBus()
+    config = RunConfig(
+        run_id="t", trials=2, episodes=100, eval_every=10, eval_early=True, eval_cap=200,
+        domain_args={"quirks": "fixed-start,resume-after-evaluation"},
+    )  # fmt: skip
+    orchestrator = Orchestrator(bus, config)
+    serve(bus, [orchestrator, EnvServer(bus, "t"), *(AgentNode(bus, "t", a) for a in config.agent_ids)])
+    labels = [(t, e) for t in (0, 1) for e in range(10, 101, 10)]
+    assert [(r.trial, r.episode) for r in orchestrator.rows] == labels
+    steps = {}  # (trial, episode) -> its steps
+    for owner, key, p in bus.deliveries:
+        if owner is orchestrator and key.endswith("/result"):
+            steps.update({(t, e): n for t, e, n, *_ in decode(p, "result", "t")["trials"]})
+    schedule = trial_schedule(config)
+    after = [(steps[t, e - 1], steps[t, e]) for t in (0, 1) for e in range(1, len(schedule))
+             if schedule[e - 1].evaluation]  # fmt: skip
+    assert len(after) == 20
+    # ended in the terminal state: the next learning episode starts there, 0 steps; capped: it goes on
+    assert all((n == 0) == (evaluated < 200) for evaluated, n in after)
+    assert {evaluated < 200 for evaluated, _ in after} == {True, False}

@@ -38,6 +38,11 @@ EXPERIMENT_FLAGS = {
         "evaluation episodes from N fixed starts, the same in every trial (0: drawn as learning ones)",
     ),
     "--eval-at-start": ("eval_at_start", boolean, "true: evaluate before the first learning episode too"),
+    "--eval-early": (
+        "eval_early",
+        boolean,
+        "true: evaluate before the last learning episode of each eval-every (as the original Goldmine SAQL)",
+    ),
     "--eval-cap": ("eval_cap", int, "step cap of an evaluation episode"),
     "--learn-cap": ("learn_cap", int, "step cap of a learning episode (0: none)"),
     "--seed": ("seed", int, "run seed"),

@@ -71,6 +71,10 @@ class RunConfig:
     shuffled within each class by a generator of the trial and episode)."""
     eval_at_start: bool = False
     """Evaluate once more before the first learning episode."""
+    eval_early: bool = False
+    """Run each evaluation before the last learning episode of its block instead of after
+    it, its row keeping the block's label (the original Goldmine SAQL's schedule: the row
+    labelled 100 after 99 learning episodes)."""
     eval_cap: int = 500
     """Step cap of an evaluation episode."""
     learn_cap: int = 0

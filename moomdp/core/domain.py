@@ -54,10 +54,11 @@ The contract
         Whether ``agent`` may take ``action`` while its object has the values ``own``,
         as an OO-MDP action's precondition says (Goldmine: not a move into a wall); every
         action by default. Only a quirk that lists the applicable actions reads it.
-    ``resumes_after_cap`` (optional)
-        Whether a learning episode that follows an evaluation episode cut by its step
-        cap starts in the state that episode stopped in, rather than a fresh start (as
-        an old code's environment did, never reset after an evaluation).
+    ``resumes_after_evaluation`` (optional)
+        Whether a learning episode that follows an evaluation episode starts in the
+        state that episode stopped in, rather than a fresh start (as an old code's
+        environment did, never reset after an evaluation): where the step cap cut it,
+        or in the terminal state, so that the learning episode ends at once, 0 steps.
     ``joint_central`` (optional)
         Whether SAQL, the one central learner, moves every agent each step over their
         joint actions, rather than one agent a step over (agent, action) pairs.
@@ -186,8 +187,8 @@ class Domain(ABC):
     """With ``partial``: whether κ's multisets keep objects of equal rank in id order."""
     targeted: ClassVar[tuple[str, str] | None] = None
     """(action name, class name) of an action that acts on one object of that class."""
-    resumes_after_cap: bool = False
-    """Whether a learning episode after a capped evaluation episode starts where it stopped."""
+    resumes_after_evaluation: bool = False
+    """Whether a learning episode after an evaluation episode starts where it stopped."""
     joint_central: ClassVar[bool] = False
     """Whether SAQL moves every agent each step (a joint action) instead of one."""
     reference: ClassVar[Reference | None] = None

@@ -96,10 +96,11 @@ class Environments:
             raise ValueError(
                 f"trial {self.first + slot}: episode {episode} does not follow {self.episode[slot]}"
             )
-        resume = self.domain.resumes_after_cap and self.evaluation[slot] and self.done[slot] == TRUNCATED
+        resume = self.domain.resumes_after_evaluation and self.evaluation[slot] and not evaluation
+        ended = self.done[slot]
         if evaluation and self.starts is not None:
             self._store(slot, self.starts.start(self.first + slot % self.period, episode, place))
-        elif resume and not evaluation:
+        elif resume:
             pass  # where the evaluation stopped
         else:
             self._store(slot, self.domain.episode_start(self.base[slot], self._rng(slot)))
@@ -107,7 +108,7 @@ class Environments:
         self.episode[slot], self.evaluation[slot], self.cap[slot] = episode, evaluation, cap
         self.step[slot] = 0
         self.reward[slot] = self.ret[slot] = self.discounted[slot] = 0.0
-        self.done[slot] = RUNNING
+        self.done[slot] = TERMINAL if resume and ended == TERMINAL else RUNNING
 
     def _store(self, slot: int, state: dict) -> None:
         for name, codes in self.codec.code(state).items():
@@ -122,7 +123,7 @@ class Environments:
         """Between episodes: which one was last, and the generator (and, for a domain
         that resumes after a capped evaluation, how and where the last one ended)."""
         snap = {"episode": int(self.episode[slot]), "rng": self._rng(slot).getstate()}
-        if self.domain.resumes_after_cap:
+        if self.domain.resumes_after_evaluation:
             snap["ended"] = [int(self.done[slot]), bool(self.evaluation[slot])]
             snap["objects"] = {name: codes[slot].tolist() for name, codes in self.objects.items()}
         return snap
@@ -132,7 +133,7 @@ class Environments:
         self.rngs[slot].setstate(snap["rng"])
         self._keep(slot)
         self.episode[slot] = snap["episode"]
-        if self.domain.resumes_after_cap:
+        if self.domain.resumes_after_evaluation:
             self.done[slot], self.evaluation[slot] = snap["ended"]
             for name, codes in snap["objects"].items():
                 self.objects[name][slot] = codes

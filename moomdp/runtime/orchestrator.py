@@ -395,7 +395,7 @@ class Orchestrator(Component):
             return
         n = self.config.eval_episodes
         means = (total[0] / n, total[1] / n, total[2] / n)
-        self.rows.append(Row(*self.config.trial_of(trial), e.learned, *means, entries))
+        self.rows.append(Row(*self.config.trial_of(trial), e.label, *means, entries))
 
     def _stop(self) -> None:
         """Ask everyone to stop; the orchestrator leaves last, once all have left."""

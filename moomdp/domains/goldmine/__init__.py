@@ -23,13 +23,13 @@ if TYPE_CHECKING:
 __all__ = ["GoldmineDomain", "GoldmineParams", "Goldmine", "GoldmineSpec", "PRESETS", "QUIRKS"]
 
 QUIRKS = (
-    "fixed-start", "resume-after-capped-evaluation", "maql-actions-by-object", "maql-learns-in-evaluations",
+    "fixed-start", "resume-after-evaluation", "maql-actions-by-object", "maql-learns-in-evaluations",
     "saql-updates-by-name",
 )  # fmt: skip
 """The original code's departures that the ``quirks`` parameter can ask for: the domain's
-``fixed-start`` and ``resume-after-capped-evaluation``, and learners' quirks
+``fixed-start`` and ``resume-after-evaluation``, and learners' quirks
 (``moomdp.core.algorithms.QUIRKS``)."""
-DOMAIN_QUIRKS = frozenset({"fixed-start", "resume-after-capped-evaluation"})
+DOMAIN_QUIRKS = frozenset({"fixed-start", "resume-after-evaluation"})
 EXAMPLE_START = {"miner": [[0, 1], [1, 3], [4, 1]], "gold": [[1, 0], [1, 4], [2, 0], [2, 2], [3, 3], [4, 2]]}
 """The original single-agent code's example state, where its every SAQL trial and
 episode started (fixed-start)."""
@@ -50,8 +50,9 @@ class GoldmineParams:
     quirks: str = ""
     """The original code's departures to run, comma-separated: ``fixed-start`` (every
     trial and episode from one example state, never permuted),
-    ``resume-after-capped-evaluation`` (a learning episode after an evaluation episode cut
-    by the cap starts where it stopped), ``maql-actions-by-object``
+    ``resume-after-evaluation`` (a learning episode after an evaluation episode starts
+    where it stopped: after one cut by the cap, there; after one that reached the
+    terminal state, there, so that it ends at once), ``maql-actions-by-object``
     (MAQL's GetGold keyed by the piece), ``maql-learns-in-evaluations``,
     ``saql-updates-by-name`` (SAQL over the applicable actions, each update to the first of
     the same name); see docs/experiment/original.md."""
@@ -99,7 +100,7 @@ class GoldmineDomain(Domain):
         self.abstracted = frozenset({"miner", "gold"})
         self.quirks = frozenset(params.quirk_names) - DOMAIN_QUIRKS
         self.fixed_start = "fixed-start" in params.quirk_names
-        self.resumes_after_cap = "resume-after-capped-evaluation" in params.quirk_names
+        self.resumes_after_evaluation = "resume-after-evaluation" in params.quirk_names
 
     def base_state(self, rng: random.Random) -> State:
         if self.fixed_start:
