@@ -10,13 +10,14 @@ from __future__ import annotations
 import functools
 import logging
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from moomdp.core.algorithms import hosted
+from moomdp.core.codec import StateCodec
 from moomdp.core.config import RunConfig
 from moomdp.core.protocol import (
     ACTION_COLUMNS,
@@ -51,6 +52,47 @@ def _learner_failure_ends_run(method: Callable) -> Callable:
             raise RunError(str(exc)) from None
 
     return call
+
+
+class StateReader:
+    """State messages read once per payload by the nodes of a process.
+
+    In loopback every agent node receives the very same payload object, and all of them
+    would decode it and turn its byte strings into the same arrays; the last payload
+    read is kept with its message and its entries, which are read-only, so the nodes
+    after the first one share them. A payload is immutable bytes, so the same object
+    means the same message. Over Zenoh each process reads each payload once anyway.
+    """
+
+    last: tuple[bytes, str, dict[str, Any]] | None = None
+    last_entries: tuple[bytes, Mapping[str, int], Entries] | None = None
+
+    @classmethod
+    def message(cls, payload: bytes, run_id: str) -> dict[str, Any]:
+        """:func:`moomdp.core.protocol.decode` of a state message of run ``run_id``."""
+        last = cls.last
+        if last is not None and last[0] is payload and last[1] == run_id:
+            return last[2]
+        msg = decode(payload, "state", run_id)
+        cls.last = (payload, run_id, msg)
+        return msg
+
+    @classmethod
+    def entries(cls, payload: bytes, msg: dict[str, Any], codec: StateCodec) -> Entries:
+        """The entries of ``msg``, the decoded ``payload``, in ``codec``'s objects.
+
+        Raises:
+            ProtocolError: a column or a class's objects are missing or of the wrong size.
+        """
+        last = cls.last_entries
+        if last is not None and last[0] is payload and last[1] == codec.counts:
+            return last[2]
+        e = columns(msg, STATE_COLUMNS)  # in Entries' order
+        codes = objects(codec, codec.arrays(msg.get("objects"), len(e["trial"])))
+        codes.flags.writeable = False
+        entries = Entries(*e.values(), codes)
+        cls.last_entries = (payload, codec.counts, entries)
+        return entries
 
 
 class AgentTrial:
@@ -159,7 +201,7 @@ class AgentNode(Participant):
             self.rejections.add(key, "state before the configuration")
             return
         try:
-            msg = decode(payload, "state", self.keys.run_id)
+            msg = StateReader.message(payload, self.keys.run_id)
             tick = field(msg, "tick", int)
             if tick == self.last_tick and self.last_reply:
                 # the env server sent it again: our answer is what it lacks, or another's is
@@ -168,15 +210,13 @@ class AgentNode(Participant):
                 return
             if tick <= self.last_tick:
                 raise ProtocolError("stale tick")
-            e = columns(msg, STATE_COLUMNS)  # in Entries' order
-            n = len(e["trial"])
-            entries = Entries(*e.values(), objects(self.codec, self.codec.arrays(msg.get("objects"), n)))
+            entries = StateReader.entries(payload, msg, self.codec)
             parts = self._parts(entries.trials)
             joint = [self._joint(msg, len(mine)) if agent.observes_joint else None for agent, mine in parts]
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
             return
-        actions, sizes = self._answers(n)
+        actions, sizes = self._answers(len(entries.trials))
         rows = [agent.capacity for agent in self.agents]
         start = time.monotonic()
         fault = self._learn(entries, parts, joint, actions, sizes)
