@@ -111,6 +111,8 @@ class Settings(NamedTuple):
     """Its agent's place value in a joint action's index (MAQL; else 1)."""
     radix: int
     """That index's radix (MAQL; else 0)."""
+    n_joint: int
+    """The agents in that index, its digits (MAQL; else 0)."""
     sparse: int
     """Whether its rows are sparse (MAQL)."""
     n_table: int
@@ -136,7 +138,7 @@ ENTRIES = Group(tuple(Entries(
     done=_flags, objects=array("u2", 2, readonly=True),
 )))  # fmt: skip
 """A tick's entries as one argument of the kernels: straight from a message's buffers."""
-SETTINGS = Group(tuple(Settings(*[INT] * 11, FLOAT, FLOAT, FLOAT)))
+SETTINGS = Group(tuple(Settings(*[INT] * 12, FLOAT, FLOAT, FLOAT)))
 _MINE, _JOINT = array("i8", readonly=True), array("u1", 2, readonly=True)
 _TRACK, _RELEASED, _LIMITS, _VIEWS = array("i8", 2), array("b1"), array("i8"), array("i8")
 _LAYOUT, _SIGHT, _ACTS_ON, _AVAILABLE = array("i8", 3), array("i4", 4), array("u1", 2), array("u1", 3)
@@ -310,6 +312,7 @@ class LearningAgent(TrialAgent):
             n_moves=role.n_actions,
             place=radix ** (n_agents - 1 - role.agents[0]) if joint else 1,
             radix=radix if joint else 0,
+            n_joint=n_agents if joint else 0,
             sparse=int(sparse),
             n_table=table_actions,
             quirks=sum(QUIRK_BITS.get(q, 0) for q in quirks),
@@ -613,17 +616,14 @@ def learn_entries(
     trials, episode, step, evaluation, reward, done, objects = entries
     keys, owner, q, best, policy, index, counts, free, filled, head, links, values, free_entries = table
     (
-        rule, n_moves, place, radix, sparse, n_table, quirks, target, agents, target_lo, target_hi, gamma,
-        alpha, epsilon,
+        rule, n_moves, place, radix, n_agents, sparse, n_table, quirks, target, agents, target_lo, target_hi,
+        gamma, alpha, epsilon,
     ) = settings  # fmt: skip
     by_object = quirks & BY_OBJECT != 0
     by_name = quirks & BY_NAME != 0
     learns_in_evaluations = quirks & IN_EVALUATIONS != 0
     # see moomdp.learners.targeted and .listed
     where = (target, n_moves // len(available) if by_name else n_moves, radix, agents, target_lo, target_hi)
-    n_agents = 0  # of a joint action index: n_table is radix ** n_agents
-    while radix > 1 and radix**n_agents < n_table:
-        n_agents += 1
     first_visit = quirks & FIRST_VISIT != 0
     on_prior_tie = quirks & CACHE_ON_PRIOR_TIE != 0
     # MAQL's other agents: keyed by the joint action's components from their own on, acting at random
