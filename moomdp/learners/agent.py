@@ -79,7 +79,11 @@ RULE = {
     "random": RANDOM,
 }  # fmt: skip
 """Each built-in learner's update rule (RANDOM: no table, every action at random)."""
-NO_JOINT = np.zeros((0, 0), np.uint8)  # the joint actions of a learner that takes none
+NO_JOINT = np.zeros((0, 0), np.uint8)
+"""The joint actions of a learner that takes none: read-only, as those read from a state
+message are, so that both take the same compiled kernels (numba compiles a read-only
+array's callers apart from a writable one's)."""
+NO_JOINT.flags.writeable = False
 CODE = np.dtype(np.uint16)
 """The object codes the kernels take: every class as two bytes, wide enough for every
 size a configuration accepts, so the kernels compiled ahead of time serve them all."""
