@@ -121,7 +121,7 @@ class Environments:
 
     def snapshot(self, slot: int) -> dict:
         """Between episodes: which one was last, and the generator (and, for a domain
-        that resumes after a capped evaluation, how and where the last one ended)."""
+        that resumes after an evaluation, how and where the last one ended)."""
         snap = {"episode": int(self.episode[slot]), "rng": self._rng(slot).getstate()}
         if self.domain.resumes_after_evaluation:
             snap["ended"] = [int(self.done[slot]), bool(self.evaluation[slot])]
