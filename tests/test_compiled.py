@@ -50,7 +50,7 @@ LARGEST += ["--grid", "64", "--gold", "1024"]  # two-byte codes for both classes
     "flags",
     [
         [*SMALL, "--algorithm", "dooq,dql"],
-        [*SMALL, "--algorithm", "saql"],
+        [*SMALL, "--algorithm", "saql", "--learn-cap", "100"],  # SAQL's first episodes run thousands of steps
         [*SMALL, "--algorithm", "maql"],
         [*LARGEST, "--algorithm", "dooq"],
         [*LARGEST, "--algorithm", "saql", "--miners", "50"],  # 250 moves: the most one byte holds
