@@ -24,6 +24,24 @@ def spawn(*args: str) -> subprocess.Popen:
     )
 
 
+def wait_for_line(proc: subprocess.Popen, text: str, timeout: float) -> float:
+    """Read ``proc``'s stderr until a line contains ``text``; return when it came."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        if text in line:
+            return time.monotonic()
+        if not line and proc.poll() is not None:
+            break
+    raise AssertionError(f"no line with {text!r} within {timeout:g} s")
+
+
+def wait_until_running(orchestrator: subprocess.Popen, timeout: float = 120) -> None:
+    """Wait until an orchestrator started with ``-v`` has every component ready and the
+    run started: a kill before then would test joining, not leaving."""
+    wait_for_line(orchestrator, "components ready; starting", timeout)
+
+
 def run_killing_an_agent(args: list[str], run_id: str, agent: str, cwd=None) -> None:
     """``moomdp run ARGS`` with ``agent``'s process SIGKILLed 7 s in: it must restart the
     agent and end well."""

@@ -11,7 +11,7 @@ import time
 
 import msgpack
 import pytest
-from conftest import SMALL, loopback_results, moomdp, one_line_error, spawn
+from conftest import SMALL, loopback_results, moomdp, one_line_error, spawn, wait_until_running
 
 from moomdp.app.cli import config_from_args, parser
 from moomdp.app.launch import free_port, run_processes, wait_for_port
@@ -68,10 +68,11 @@ def test_a_killed_env_server_that_routes_ends_the_run_with_its_name(tmp_path):
     env = spawn("env-server", "--run-id", "run", "--listen", endpoint)
     wait_for_port(int(endpoint.rsplit(":", 1)[1]), 10, env, "the env server")
     common = ["--run-id", "run", "--connect", endpoint]
-    orch = spawn("orchestrator", *common, "--trials", "1", "--episodes", "100000", "--out", str(tmp_path))
+    endless = ["--trials", "1", "--episodes", "100000", "--out", str(tmp_path)]
+    orch = spawn("-v", "orchestrator", *common, *endless)
     agents = [spawn("agent", "--agent", f"miner-{i}", *common) for i in range(3)]
-    wait_until_joined(endpoint, "run", 5)  # on a loaded machine, starting takes seconds
-    time.sleep(2)  # mid-run
+    wait_until_running(orch)
+    time.sleep(1)  # mid-run
     os.kill(env.pid, signal.SIGKILL)
     _, err = orch.communicate(timeout=30)
     assert orch.returncode == 1
@@ -172,10 +173,12 @@ def test_components_started_by_hand_in_any_order_match_loopback(router, tmp_path
 
 def test_a_killed_agent_stops_the_run_with_its_name(router, tmp_path):
     common = ["--run-id", "run", "--connect", router]
-    orch = spawn("orchestrator", *common, "--trials", "1", "--episodes", "100000", "--out", str(tmp_path))
+    endless = ["--trials", "1", "--episodes", "100000", "--out", str(tmp_path)]
+    orch = spawn("-v", "orchestrator", *common, *endless)
     others = [spawn("env-server", *common)]
     others += [spawn("agent", "--agent", f"miner-{i}", *common) for i in range(3)]
-    time.sleep(4)
+    wait_until_running(orch)
+    time.sleep(1)  # mid-run
     os.kill(others[2].pid, signal.SIGKILL)
     _, err = orch.communicate(timeout=30)
     assert orch.returncode == 1

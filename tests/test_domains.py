@@ -10,7 +10,7 @@ import textwrap
 import time
 
 import pytest
-from conftest import loopback_results, moomdp, one_line_error, spawn
+from conftest import loopback_results, moomdp, one_line_error, spawn, wait_until_running
 
 from moomdp import domains
 from moomdp.app.launch import run_loopback
@@ -179,12 +179,13 @@ def test_a_killed_env_server_of_another_domain_resumes_with_nature_where_it_was(
     common = ["--run-id", "pursuit-kill", "--connect", router, "--timeout", "30"]
     state = ["--state-dir", str(tmp_path / "state")]
     cmds = {
-        "orchestrator": ["orchestrator", *common, *PURSUIT, "--out", str(tmp_path / "out")],
+        "orchestrator": ["-v", "orchestrator", *common, *PURSUIT, "--out", str(tmp_path / "out")],
         "env-server": ["env-server", *common, *state],
         **{a: ["agent", "--agent", a, *common, *state] for a in ("hunter-0", "leaper-0")},
     }
     procs = {name: spawn(*cmd) for name, cmd in cmds.items()}
-    time.sleep(6)
+    wait_until_running(procs["orchestrator"])
+    time.sleep(3)  # a checkpoint or more in
     assert procs["env-server"].poll() is None, "the run ended before the kill"
     os.kill(procs["env-server"].pid, signal.SIGKILL)
     procs["env-server"].wait()

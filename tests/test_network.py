@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import loopback_results, one_line_error
+from conftest import loopback_results, one_line_error, wait_for_line
 from netbed import Hosts, unavailable
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,18 +81,6 @@ def finish(procs: dict, timeout: float = 240) -> dict[str, str]:
         _, errs[name] = proc.communicate(timeout=timeout)
         assert proc.returncode == 0, (name, errs[name])
     return errs
-
-
-def wait_for_line(proc, text: str, timeout: float) -> float:
-    """Read ``proc``'s stderr until a line contains ``text``; return when it came."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        line = proc.stderr.readline()
-        if text in line:
-            return time.monotonic()
-        if not line and proc.poll() is not None:
-            break
-    raise AssertionError(f"no line with {text!r} within {timeout:g} s")
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import signal
 import time
 
 import pytest
-from conftest import loopback_results, run_killing_an_agent, spawn
+from conftest import loopback_results, run_killing_an_agent, spawn, wait_until_running
 
 from moomdp.runtime.checkpoint import CheckpointError, read_manifests, read_part, write_manifest, write_part
 
@@ -22,7 +22,7 @@ def start(router, tmp_path, run_id, run=RUN):
     common = ["--run-id", run_id, "--connect", router, "--timeout", "30"]
     state = ["--state-dir", str(tmp_path / "state")]
     cmds = {
-        "orchestrator": ["orchestrator", *common, *run, "--out", str(tmp_path / "out")],
+        "orchestrator": ["-v", "orchestrator", *common, *run, "--out", str(tmp_path / "out")],
         "env-server": ["env-server", *common, *state],
         **{f"miner-{i}": ["agent", "--agent", f"miner-{i}", *common, *state] for i in range(3)},
     }
@@ -42,7 +42,8 @@ def start(router, tmp_path, run_id, run=RUN):
 )
 def test_sigkill_and_restart_gives_the_results_of_a_clean_run(router, tmp_path, clean_csv, victim):
     cmds, procs = start(router, tmp_path, f"kill-{victim}")
-    time.sleep(6)
+    wait_until_running(procs["orchestrator"])
+    time.sleep(3)  # a checkpoint or more in
     assert procs[victim].poll() is None, "the run ended before the kill"
     os.kill(procs[victim].pid, signal.SIGKILL)
     procs[victim].wait()

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import SMALL, loopback_results, moomdp, one_line_error, spawn
+from conftest import SMALL, loopback_results, moomdp, one_line_error, spawn, wait_until_running
 from test_recovery import RUN as CHECKPOINTED  # a run with checkpoints, long enough to kill an agent in
 
 from moomdp.app.launch import free_port, wait_for_port
@@ -46,7 +46,7 @@ def start(where: Path, run_id: str, run: list[str], out: Path, state: Path) -> d
         return ["--run-id", run_id, "--zenoh-config", str(where / f"{name}.json5")]
 
     return {
-        "orchestrator": spawn("orchestrator", *joins("orchestrator"), *run, "--out", str(out)),
+        "orchestrator": spawn("-v", "orchestrator", *joins("orchestrator"), *run, "--out", str(out)),
         "env-server": spawn("env-server", *joins("env-server"), "--state-dir", str(state)),
         **{a: spawn("agent", "--agent", a, *joins(a), "--state-dir", str(state)) for a in AGENTS},
     }
@@ -147,7 +147,8 @@ def test_a_secured_run_with_checkpoints_survives_a_killed_agent(tmp_path, tmp_pa
     wait_for_port(int(endpoint.rsplit(":", 1)[1]), 10, router)
     try:
         procs = start(where, "acl-ck", CHECKPOINTED, tmp_path / "out", tmp_path / "state")
-        time.sleep(6)
+        wait_until_running(procs["orchestrator"])
+        time.sleep(3)  # a checkpoint or more in
         assert procs["miner-1"].poll() is None, "the run ended before the kill"
         os.kill(procs["miner-1"].pid, signal.SIGKILL)
         procs["miner-1"].wait()
