@@ -7,6 +7,8 @@ import time
 import pytest
 
 from moomdp.app.launch import free_port
+from moomdp.core.protocol import Keys
+from moomdp.runtime.zenoh_bus import ZenohBus, zenoh_config
 
 SMALL = ["--trials", "2", "--episodes", "40", "--eval-every", "20", "--seed", "3"]
 
@@ -40,6 +42,18 @@ def wait_until_running(orchestrator: subprocess.Popen, timeout: float = 120) -> 
     """Wait until an orchestrator started with ``-v`` has every component ready and the
     run started: a kill before then would test joining, not leaving."""
     wait_for_line(orchestrator, "components ready; starting", timeout)
+
+
+def wait_until_joined(endpoint: str, run_id: str, count: int, timeout: float = 60.0) -> None:
+    """Wait until ``count`` components of the run have declared their liveliness."""
+    bus = ZenohBus(zenoh_config("client", [endpoint]))
+    try:
+        deadline = time.monotonic() + timeout
+        while len(bus.live_tokens(Keys(run_id).alive_all, 1.0)) < count:
+            assert time.monotonic() < deadline, f"fewer than {count} components joined run {run_id}"
+            time.sleep(0.2)
+    finally:
+        bus.close()
 
 
 def run_killing_an_agent(args: list[str], run_id: str, agent: str, cwd=None) -> None:

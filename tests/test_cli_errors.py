@@ -2,7 +2,7 @@
 
 import os
 
-from conftest import moomdp, one_line_error, spawn
+from conftest import moomdp, one_line_error, spawn, wait_until_joined
 
 from moomdp.app.launch import free_port
 
@@ -135,9 +135,7 @@ def test_plot_of_something_else(tmp_path):
 def test_a_second_process_with_a_live_agent_id_is_refused(router):
     common = ["--run-id", "r", "--connect", router, "--timeout", "5"]
     first = spawn("agent", "--agent", "miner-1", *common)
-    import time
-
-    time.sleep(1.5)
+    wait_until_joined(router, "r", 1)
     second = moomdp("agent", "--agent", "miner-1", *common)
     assert second.returncode == 1
     assert (

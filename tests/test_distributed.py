@@ -87,18 +87,6 @@ def test_a_killed_env_server_that_routes_ends_the_run_with_its_name(tmp_path):
     env.wait(10)
 
 
-def wait_until_joined(endpoint: str, run_id: str, count: int, timeout: float = 60.0) -> None:
-    """Wait until ``count`` components of the run have declared their liveliness."""
-    bus = ZenohBus(zenoh_config("client", [endpoint]))
-    try:
-        deadline = time.monotonic() + timeout
-        while len(bus.live_tokens(Keys(run_id).alive_all, 1.0)) < count:
-            assert time.monotonic() < deadline, f"fewer than {count} components joined run {run_id}"
-            time.sleep(0.2)
-    finally:
-        bus.close()
-
-
 def garbage(endpoint, run_id, seconds, components):
     """Once ``components`` of the run have joined (so that every one receives some),
     publish malformed and hostile messages on every key of the run for ``seconds``:

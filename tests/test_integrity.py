@@ -6,8 +6,7 @@ import json
 import time
 
 import pytest
-from conftest import loopback_results, spawn
-from test_distributed import wait_until_joined
+from conftest import loopback_results, spawn, wait_until_running
 
 from moomdp.app.watch import _result_row
 from moomdp.core.protocol import Keys, encode
@@ -42,12 +41,12 @@ def test_forged_control_reports_and_tokens_change_nothing(router, tmp_path, clea
     common = ["--run-id", "forged", "--connect", router]
     state = ["--state-dir", str(tmp_path / "state")]
     procs = {
-        "orchestrator": spawn("orchestrator", *common, *RUN, "--out", str(tmp_path / "out")),
+        "orchestrator": spawn("-v", "orchestrator", *common, *RUN, "--out", str(tmp_path / "out")),
         "env-server": spawn("env-server", *common, *state),
         **{f"miner-{i}": spawn("agent", "--agent", f"miner-{i}", *common, *state) for i in range(3)},
     }
-    wait_until_joined(router, "forged", 5)
-    time.sleep(2)
+    wait_until_running(procs["orchestrator"])
+    time.sleep(1)  # mid-run
     attack(router, "forged")
     for name, proc in procs.items():
         _, err = proc.communicate(timeout=180)

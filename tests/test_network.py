@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import loopback_results, one_line_error, wait_for_line
+from conftest import loopback_results, one_line_error, wait_for_line, wait_until_running
 from netbed import Hosts, unavailable
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,7 +63,7 @@ def start_components(hosts: Hosts, tmp_path: Path, run_id: str, run: list[str], 
     commands = {
         "env-server": ["env-server", *state],
         **{a: ["agent", "--agent", a, *state] for a in AGENTS},
-        "orchestrator": ["orchestrator", *run, "--out", str(tmp_path / "out")],
+        "orchestrator": ["-v", "orchestrator", *run, "--out", str(tmp_path / "out")],
     }
     procs = {}
     for name, command in commands.items():
@@ -121,7 +121,8 @@ def test_a_partitioned_agent_host_pauses_the_run_which_rolls_back_when_it_heals(
     start_router(hosts)
     procs = start_components(hosts, tmp_path, "partition", RUN)
     orchestrator = procs["orchestrator"]
-    time.sleep(6)
+    wait_until_running(orchestrator)
+    time.sleep(3)  # a checkpoint or more in
     assert orchestrator.poll() is None, "the run ended before the cut"
     cut = time.monotonic()
     hosts.cut("miner-1")
@@ -138,7 +139,8 @@ def test_a_partitioned_agent_host_pauses_the_run_which_rolls_back_when_it_heals(
 def test_a_partitioned_agent_host_without_checkpoints_ends_the_run_naming_it(hosts, tmp_path):
     start_router(hosts)
     procs = start_components(hosts, tmp_path, "lost", ["--trials", "2", "--episodes", "100000"])
-    time.sleep(8)
+    wait_until_running(procs["orchestrator"])
+    time.sleep(1)  # mid-run
     assert procs["orchestrator"].poll() is None, "the run ended before the cut"
     cut = time.monotonic()
     hosts.cut("miner-2")
@@ -156,7 +158,8 @@ def test_a_partitioned_agent_host_without_checkpoints_ends_the_run_naming_it(hos
 def test_a_restarted_router_gives_the_results_of_a_clean_run(hosts, tmp_path, clean_csv):
     router = start_router(hosts)
     procs = start_components(hosts, tmp_path, "router-restart", RUN)
-    time.sleep(8)
+    wait_until_running(procs["orchestrator"])
+    time.sleep(3)  # a checkpoint or more in
     assert procs["orchestrator"].poll() is None, "the run ended before the kill"
     router.kill()
     router.wait()
