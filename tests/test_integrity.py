@@ -12,7 +12,8 @@ from moomdp.app.watch import _result_row
 from moomdp.core.protocol import Keys, encode
 from moomdp.runtime.zenoh_bus import ZenohBus, zenoh_config
 
-RUN = ["--trials", "2", "--episodes", "120", "--eval-every", "40", "--seed", "5", "--checkpoint-every", "20"]
+RUN = ["--trials", "2", "--episodes", "120", "--eval-every", "40", "--seed", "5", "--learn-cap", "100",
+       "--eval-cap", "100", "--checkpoint-every", "20"]  # fmt: skip
 
 
 @pytest.fixture(scope="module")

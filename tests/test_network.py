@@ -10,13 +10,12 @@ import pytest
 import yaml
 from conftest import loopback_results, one_line_error, wait_for_line, wait_until_running
 from netbed import Hosts, unavailable
+from test_recovery import RUN  # a run with checkpoints, long enough to act in
 
 ROOT = Path(__file__).resolve().parents[1]
 PORT = 7447
 AGENTS = ["miner-0", "miner-1", "miner-2"]
 HOSTS = ["router", "env-server", *AGENTS, "orchestrator"]
-# a run long enough to fault in the middle of, with checkpoints to roll back to
-RUN = ["--trials", "2", "--episodes", "150", "--eval-every", "50", "--seed", "4", "--checkpoint-every", "10"]
 # few ticks, for links where each one costs tens of milliseconds
 CAPPED = ["--trials", "2", "--episodes", "6", "--eval-every", "3", "--learn-cap", "40", "--eval-cap", "40"]
 LEASE = 10.0

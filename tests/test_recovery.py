@@ -10,7 +10,9 @@ from conftest import loopback_results, run_killing_an_agent, spawn, wait_until_r
 
 from moomdp.runtime.checkpoint import CheckpointError, read_manifests, read_part, write_manifest, write_part
 
-RUN = ["--trials", "2", "--episodes", "150", "--eval-every", "50", "--seed", "4", "--checkpoint-every", "10"]
+# capped episodes: what is tested is the recovery, which needs episodes, not long ones
+RUN = ["--trials", "2", "--episodes", "150", "--eval-every", "50", "--seed", "4", "--learn-cap", "100",
+       "--eval-cap", "100", "--checkpoint-every", "10"]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
