@@ -620,7 +620,7 @@ def learn_entries(
     trials, episode, step, evaluation, reward, done, objects = entries
     keys, owner, q, best, policy, index, counts, free, filled, head, links, values, free_entries = table
     (
-        rule, n_moves, place, radix, n_agents, sparse, n_table, quirks, target, agents, target_lo, target_hi,
+        rule, n_moves, place, radix, n_joint, sparse, n_table, quirks, target, agents, target_lo, target_hi,
         gamma, alpha, epsilon,
     ) = settings  # fmt: skip
     by_object = quirks & BY_OBJECT != 0
@@ -685,7 +685,7 @@ def learn_entries(
                 if done[i] != TERMINAL and not fresh:
                     if by_object:
                         value += gamma * targeted.fit_max(
-                            head, links, values, following, objects, i, n_agents, acts_on, where
+                            head, links, values, following, objects, i, n_joint, acts_on, where
                         )
                     else:
                         value += gamma * qlearning.sparse_max_value(head, links, values, following)
@@ -712,7 +712,7 @@ def learn_entries(
                 )
             elif by_object:
                 action = targeted.act(
-                    head, links, values, row, objects, i, n_agents, acts_on, where, explore, epsilon, place,
+                    head, links, values, row, objects, i, n_joint, acts_on, where, explore, epsilon, place,
                     mt, pos, s,
                 )  # fmt: skip
             elif sparse:
@@ -729,5 +729,5 @@ def learn_entries(
                     named = listed.named(objects, i, action, available, acts_on, where, n_moves)
                     track[s, PREV_ACTION] = named
                 if by_object:
-                    track[s, PREV_LABELS] = targeted.labels(objects, i, n_agents, acts_on, where)
+                    track[s, PREV_LABELS] = targeted.labels(objects, i, n_joint, acts_on, where)
         sizes[i] = filled[s]
