@@ -38,10 +38,12 @@ def wait_for_line(proc: subprocess.Popen, text: str, timeout: float) -> float:
     raise AssertionError(f"no line with {text!r} within {timeout:g} s")
 
 
-def wait_until_running(orchestrator: subprocess.Popen, timeout: float = 120) -> None:
+def wait_into_run(orchestrator: subprocess.Popen, seconds: float, timeout: float = 120) -> None:
     """Wait until an orchestrator started with ``-v`` has every component ready and the
-    run started: a kill before then would test joining, not leaving."""
+    run started, then ``seconds`` more: a fault before the start would test joining, not
+    a run's recovery (3 s in, a checkpoint or more has been taken)."""
     wait_for_line(orchestrator, "components ready; starting", timeout)
+    time.sleep(seconds)
 
 
 def wait_until_joined(endpoint: str, run_id: str, count: int, timeout: float = 60.0) -> None:

@@ -11,12 +11,14 @@ import time
 
 import msgpack
 import pytest
-from conftest import SMALL, loopback_results, moomdp, one_line_error, spawn, wait_until_running
+from conftest import SMALL, loopback_results, moomdp, one_line_error, spawn, wait_into_run
 
 from moomdp.app.cli import config_from_args, parser
 from moomdp.app.launch import free_port, run_processes, wait_for_port
 from moomdp.core.protocol import MAX_PAYLOAD, Keys, encode
 from moomdp.runtime.zenoh_bus import ZenohBus, zenoh_config
+
+ENDLESS = ["--trials", "1", "--episodes", "100000"]  # a run that ends only by a fault
 
 
 @pytest.fixture(scope="module")
@@ -68,11 +70,9 @@ def test_a_killed_env_server_that_routes_ends_the_run_with_its_name(tmp_path):
     env = spawn("env-server", "--run-id", "run", "--listen", endpoint)
     wait_for_port(int(endpoint.rsplit(":", 1)[1]), 10, env, "the env server")
     common = ["--run-id", "run", "--connect", endpoint]
-    endless = ["--trials", "1", "--episodes", "100000", "--out", str(tmp_path)]
-    orch = spawn("-v", "orchestrator", *common, *endless)
+    orch = spawn("-v", "orchestrator", *common, *ENDLESS, "--out", str(tmp_path))
     agents = [spawn("agent", "--agent", f"miner-{i}", *common) for i in range(3)]
-    wait_until_running(orch)
-    time.sleep(1)  # mid-run
+    wait_into_run(orch, 1)
     os.kill(env.pid, signal.SIGKILL)
     _, err = orch.communicate(timeout=30)
     assert orch.returncode == 1
@@ -161,12 +161,10 @@ def test_components_started_by_hand_in_any_order_match_loopback(router, tmp_path
 
 def test_a_killed_agent_stops_the_run_with_its_name(router, tmp_path):
     common = ["--run-id", "run", "--connect", router]
-    endless = ["--trials", "1", "--episodes", "100000", "--out", str(tmp_path)]
-    orch = spawn("-v", "orchestrator", *common, *endless)
+    orch = spawn("-v", "orchestrator", *common, *ENDLESS, "--out", str(tmp_path))
     others = [spawn("env-server", *common)]
     others += [spawn("agent", "--agent", f"miner-{i}", *common) for i in range(3)]
-    wait_until_running(orch)
-    time.sleep(1)  # mid-run
+    wait_into_run(orch, 1)
     os.kill(others[2].pid, signal.SIGKILL)
     _, err = orch.communicate(timeout=30)
     assert orch.returncode == 1

@@ -7,10 +7,9 @@ import os
 import random
 import signal
 import textwrap
-import time
 
 import pytest
-from conftest import loopback_results, moomdp, one_line_error, spawn, wait_until_running
+from conftest import loopback_results, moomdp, one_line_error, spawn, wait_into_run
 
 from moomdp import domains
 from moomdp.app.launch import run_loopback
@@ -184,8 +183,7 @@ def test_a_killed_env_server_of_another_domain_resumes_with_nature_where_it_was(
         **{a: ["agent", "--agent", a, *common, *state] for a in ("hunter-0", "leaper-0")},
     }
     procs = {name: spawn(*cmd) for name, cmd in cmds.items()}
-    wait_until_running(procs["orchestrator"])
-    time.sleep(3)  # a checkpoint or more in
+    wait_into_run(procs["orchestrator"], 3)
     assert procs["env-server"].poll() is None, "the run ended before the kill"
     os.kill(procs["env-server"].pid, signal.SIGKILL)
     procs["env-server"].wait()

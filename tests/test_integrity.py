@@ -6,7 +6,7 @@ import json
 import time
 
 import pytest
-from conftest import loopback_results, spawn, wait_until_running
+from conftest import loopback_results, spawn, wait_into_run
 
 from moomdp.app.watch import _result_row
 from moomdp.core.protocol import Keys, encode
@@ -46,8 +46,7 @@ def test_forged_control_reports_and_tokens_change_nothing(router, tmp_path, clea
         "env-server": spawn("env-server", *common, *state),
         **{f"miner-{i}": spawn("agent", "--agent", f"miner-{i}", *common, *state) for i in range(3)},
     }
-    wait_until_running(procs["orchestrator"])
-    time.sleep(1)  # mid-run
+    wait_into_run(procs["orchestrator"], 1)
     attack(router, "forged")
     for name, proc in procs.items():
         _, err = proc.communicate(timeout=180)

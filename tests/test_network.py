@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import loopback_results, one_line_error, wait_for_line, wait_until_running
+from conftest import loopback_results, one_line_error, wait_for_line, wait_into_run
 from netbed import Hosts, unavailable
 from test_recovery import RUN  # a run with checkpoints, long enough to act in
 
@@ -120,8 +120,7 @@ def test_a_partitioned_agent_host_pauses_the_run_which_rolls_back_when_it_heals(
     start_router(hosts)
     procs = start_components(hosts, tmp_path, "partition", RUN)
     orchestrator = procs["orchestrator"]
-    wait_until_running(orchestrator)
-    time.sleep(3)  # a checkpoint or more in
+    wait_into_run(orchestrator, 3)
     assert orchestrator.poll() is None, "the run ended before the cut"
     cut = time.monotonic()
     hosts.cut("miner-1")
@@ -138,8 +137,7 @@ def test_a_partitioned_agent_host_pauses_the_run_which_rolls_back_when_it_heals(
 def test_a_partitioned_agent_host_without_checkpoints_ends_the_run_naming_it(hosts, tmp_path):
     start_router(hosts)
     procs = start_components(hosts, tmp_path, "lost", ["--trials", "2", "--episodes", "100000"])
-    wait_until_running(procs["orchestrator"])
-    time.sleep(1)  # mid-run
+    wait_into_run(procs["orchestrator"], 1)
     assert procs["orchestrator"].poll() is None, "the run ended before the cut"
     cut = time.monotonic()
     hosts.cut("miner-2")
@@ -157,8 +155,7 @@ def test_a_partitioned_agent_host_without_checkpoints_ends_the_run_naming_it(hos
 def test_a_restarted_router_gives_the_results_of_a_clean_run(hosts, tmp_path, clean_csv):
     router = start_router(hosts)
     procs = start_components(hosts, tmp_path, "router-restart", RUN)
-    wait_until_running(procs["orchestrator"])
-    time.sleep(3)  # a checkpoint or more in
+    wait_into_run(procs["orchestrator"], 3)
     assert procs["orchestrator"].poll() is None, "the run ended before the kill"
     router.kill()
     router.wait()

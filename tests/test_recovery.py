@@ -6,7 +6,7 @@ import signal
 import time
 
 import pytest
-from conftest import loopback_results, run_killing_an_agent, spawn, wait_until_running
+from conftest import loopback_results, run_killing_an_agent, spawn, wait_into_run
 
 from moomdp.runtime.checkpoint import CheckpointError, read_manifests, read_part, write_manifest, write_part
 
@@ -44,8 +44,7 @@ def start(router, tmp_path, run_id, run=RUN):
 )
 def test_sigkill_and_restart_gives_the_results_of_a_clean_run(router, tmp_path, clean_csv, victim):
     cmds, procs = start(router, tmp_path, f"kill-{victim}")
-    wait_until_running(procs["orchestrator"])
-    time.sleep(3)  # a checkpoint or more in
+    wait_into_run(procs["orchestrator"], 3)
     assert procs[victim].poll() is None, "the run ended before the kill"
     os.kill(procs[victim].pid, signal.SIGKILL)
     procs[victim].wait()

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import SMALL, loopback_results, moomdp, one_line_error, spawn, wait_until_running
+from conftest import SMALL, loopback_results, moomdp, one_line_error, spawn, wait_into_run
 from test_recovery import RUN as CHECKPOINTED  # a run with checkpoints, long enough to kill an agent in
 
 from moomdp.app.launch import free_port, wait_for_port
@@ -147,8 +147,7 @@ def test_a_secured_run_with_checkpoints_survives_a_killed_agent(tmp_path, tmp_pa
     wait_for_port(int(endpoint.rsplit(":", 1)[1]), 10, router)
     try:
         procs = start(where, "acl-ck", CHECKPOINTED, tmp_path / "out", tmp_path / "state")
-        wait_until_running(procs["orchestrator"])
-        time.sleep(3)  # a checkpoint or more in
+        wait_into_run(procs["orchestrator"], 3)
         assert procs["miner-1"].poll() is None, "the run ended before the kill"
         os.kill(procs["miner-1"].pid, signal.SIGKILL)
         procs["miner-1"].wait()
