@@ -218,7 +218,8 @@ def _check_coded(
     rewards, terminal = np.zeros(1), np.zeros(1, np.bool_)
     mt, pos = mt19937.streams(1)
     mt19937.load(mt, pos, 0, drawn.getstate())
-    coded.step(np.zeros(1, np.int64), coded_joint, np.array([RUNNING]), objects, rewards, terminal, mt, pos)
+    slots, done = np.zeros(1, np.int64), np.array([RUNNING])
+    coded.kernel(slots, coded_joint, done, tuple(objects.values()), rewards, terminal, mt, pos, coded.tables)
     got = codec.attributes({name: codes[0].tolist() for name, codes in objects.items()})
     got = {k: [list(o) for o in v] for k, v in got.items()}
     if coded.draws and mt19937.state_of(mt, pos, 0) != rng.getstate():

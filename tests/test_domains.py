@@ -97,7 +97,8 @@ def test_the_checker_catches_a_compiled_transition_that_differs_from_the_rules()
 
     def off_by_one(codec):
         coded = real(codec)
-        coded.rewards = coded.rewards * 1.01  # Eq. 10's rewards, slightly off
+        *moves, rewards = coded.tables
+        coded.tables = (*moves, rewards * 1.01)  # Eq. 10's rewards, slightly off
         return coded
 
     goldmine.coded = off_by_one

@@ -184,9 +184,8 @@ def test_the_coded_step_is_the_rules_transition_by_transition(preset, miners, gr
         codes = {name: np.array([c], codec.dtype[name]) for name, c in codec.code(s).items()}
         coded_joint = np.array([[DOES_NOT_ACT if a is None else a for a in joint]])
         reward, ends = np.zeros(1), np.zeros(1, np.bool_)
-        coded.step(
-            np.zeros(1, np.int64), coded_joint, np.array([RUNNING]), codes, reward, ends, *mt19937.streams(0)
-        )
+        slots, done, classes = np.zeros(1, np.int64), np.array([RUNNING]), tuple(codes.values())
+        coded.kernel(slots, coded_joint, done, classes, reward, ends, *mt19937.streams(0), coded.tables)
         expected, events = domain.step(s, joint)
         assert {name: c[0].tolist() for name, c in codes.items()} == codec.code(s) and reward[0] == expected
         assert ends[0] == domain.is_terminal(s)

@@ -72,7 +72,7 @@ The contract
         published code did.
     ``coded(codec)`` (optional)
         A compiled transition over coded states (:class:`CodedDynamics`), the fast path
-        of the env server. None (the default) runs ``step`` on decoded states: slower,
+        of the env server and what the fused engine needs. None (the default) runs ``step`` on decoded states: slower,
         but the same results, which :func:`moomdp.testing.check_domain` verifies for a
         domain that has both. Import the compiled module inside ``coded``: agent nodes
         import the domain but choose how their own kernels compile before any kernel
@@ -92,7 +92,7 @@ from __future__ import annotations
 
 import random
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol
 
@@ -144,6 +144,18 @@ class Agent:
 class CodedDynamics(Protocol):
     """A domain's compiled transition over coded states: the env server's fast path.
 
+    ``kernel`` is a compiled function (``@moomdp.core.compiled.kernel``)::
+
+        kernel(slots, joint, done, objects, rewards, terminal, mt, pos, tables)
+
+    For each entry i whose slot ``slots[i]`` has ``done`` RUNNING: apply ``joint[i]``
+    (agent a's action, or -1 when it does not act) to the slot's row of ``objects``
+    (every class's (slots, count) codes, a tuple in the domain's class order) in place,
+    and write the reward to ``rewards[i]`` and whether the new state is terminal to
+    ``terminal[i]``. ``tables`` is the dynamics' own tuple of arrays and numbers,
+    passed as it is. Being compiled, the kernel is also what the fused engine calls
+    from the compiled loop of a whole episode.
+
     One that draws (nature's moves, rules with probability below 1) sets ``draws`` and
     takes the trials' generators as :mod:`moomdp.core.mt19937` streams, ``mt`` and
     ``pos``, stream s being slot s's: it must draw what ``step`` draws from a
@@ -151,22 +163,8 @@ class CodedDynamics(Protocol):
     """
 
     draws: bool
-
-    def step(
-        self,
-        slots: np.ndarray,
-        joint: np.ndarray,
-        done: np.ndarray,
-        objects: Mapping[str, np.ndarray],
-        rewards: np.ndarray,
-        terminal: np.ndarray,
-        mt: np.ndarray,
-        pos: np.ndarray,
-    ) -> None:
-        """For each entry i whose slot ``slots[i]`` has ``done`` RUNNING: apply
-        ``joint[i]`` (agent a's action, or -1 when it does not act) to the slot's row
-        of ``objects`` (class -> (slots, count) codes) in place, and write the reward to
-        ``rewards[i]`` and whether the new state is terminal to ``terminal[i]``."""
+    kernel: Callable[..., None]
+    tables: tuple
 
 
 class Domain(ABC):

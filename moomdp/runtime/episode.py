@@ -55,6 +55,7 @@ class Environments:
         self.base: list[dict | None] = [None] * slots
         # each class's objects as on the wire, per slot
         self.objects = {name: np.zeros((slots, n), codec.dtype[name]) for name, n in codec.counts.items()}
+        self.classes = tuple(self.objects.values())  # the same arrays, in class order
         self.episode = np.full(slots, -1, np.int64)
         self.step = np.zeros(slots, np.int64)
         self.cap = np.zeros(slots, np.int64)
@@ -162,7 +163,8 @@ class Environments:
         n = len(slots)
         rewards, terminal = self.step_reward[:n], self.step_terminal[:n]
         if self.dynamics is not None:
-            self.dynamics.step(slots, joint, self.done, self.objects, rewards, terminal, self.mt, self.pos)
+            d = self.dynamics
+            d.kernel(slots, joint, self.done, self.classes, rewards, terminal, self.mt, self.pos, d.tables)
         else:
             for i, s in enumerate(slots.tolist()):
                 if self.done[s] != RUNNING:

@@ -23,7 +23,7 @@ from moomdp.domains.goldmine.rules import GET_GOLD, Goldmine
 
 
 class CodedGoldmine:
-    """The tables of the coded step: ``miners`` and ``gold``, arrays of codes in id order."""
+    """The coded step and its tables; the objects are the miners' and the pieces' codes."""
 
     draws = False
 
@@ -33,46 +33,32 @@ class CodedGoldmine:
         spec = domain.spec
         miner_codes, gold_codes = codec.codes["miner"], codec.codes["gold"]
         cells = codec.values["miner"]
-        self.next_cell = np.zeros((len(cells), spec.n_actions), np.int64)  # [cell code, action]
-        self.hits = np.zeros((len(cells), spec.n_actions), np.int64)
+        next_cell = np.zeros((len(cells), spec.n_actions), np.int64)  # [cell code, action]
+        hits = np.zeros((len(cells), spec.n_actions), np.int64)
         for cell, xy in enumerate(cells):
             for action in range(spec.n_actions):
                 state = {"miner": [list(xy)], "gold": []}
                 _, events = domain.step(state, [action])
-                self.next_cell[cell, action] = miner_codes[tuple(state["miner"][0])]
-                self.hits[cell, action] = events["wall"]
-        self.gold_here = np.array([gold_codes[xy] for xy in cells], np.int64)
-        self.collected = gold_codes[(-1, -1)]
+                next_cell[cell, action] = miner_codes[tuple(state["miner"][0])]
+                hits[cell, action] = events["wall"]
+        gold_here = np.array([gold_codes[xy] for xy in cells], np.int64)
+        collected = gold_codes[(-1, -1)]
         m = spec.miners
-        self.rewards = np.array(
+        rewards = np.array(
             [
                 [[domain.reward_value(n, pairs, walls) for walls in range(m + 1)] for pairs in range(m * m)]
                 for n in range(m + 1)
             ]
         )  # [pieces, pairs of miners sharing a cell, wall hits]
-
-    def step(
-        self,
-        slots: np.ndarray,
-        joint: np.ndarray,
-        done: np.ndarray,
-        objects: dict[str, np.ndarray],
-        rewards: np.ndarray,
-        terminal: np.ndarray,
-        mt: np.ndarray,
-        pos: np.ndarray,
-    ) -> None:
-        """See :class:`moomdp.core.domain.CodedDynamics`."""
-        step_all(
-            slots, joint, done, objects["miner"], objects["gold"], self.next_cell, self.hits, self.gold_here,
-            self.collected, self.rewards, rewards, terminal,
-        )  # fmt: skip
+        self.tables = (next_cell, hits, gold_here, collected, rewards)
+        self.kernel = step_all
 
 
 @kernel
-def step_all(
-    slots, joint, done, miners, gold, next_cell, hits, gold_here, collected, rewards, out_reward, out_terminal
-):  # fmt: skip
+def step_all(slots, joint, done, objects, out_reward, out_terminal, mt, pos, tables):  # fmt: skip
+    """See :class:`moomdp.core.domain.CodedDynamics`; draws nothing."""
+    miners, gold = objects
+    next_cell, hits, gold_here, collected, rewards = tables
     for i in range(len(slots)):
         s = slots[i]
         if done[s] != RUNNING:

@@ -17,15 +17,14 @@ from moomdp.core.protocol import RUNNING
 
 
 class CodedPredatorPrey:
-    """The tables of the coded step, over each class's codes."""
+    """The coded step and its tables, over each class's codes."""
 
     draws = True
 
     def __init__(self, domain: Domain, codec: StateCodec) -> None:
         """``domain``: a PredatorPrey."""
         n, moves = domain.params.grid, domain.moves
-        self.late_terminal = bool(domain.late_terminal)
-
+        
         def table(cls: str) -> tuple[np.ndarray, np.ndarray]:
             """Per code: the code after each move, and the cell (-1 off the grid)."""
             codes, values = codec.codes[cls], codec.values[cls]
@@ -40,35 +39,20 @@ class CodedPredatorPrey:
                         after[code, m] = codes[tuple(pos)]
             return after, cell
 
-        self.predator_after, self.predator_cell = table("predator")
-        self.prey_after, self.prey_cell = table("prey")
-        self.captured = codec.codes["prey"][domain.captured]
-        self.leaving = codec.codes["prey"][domain.leaving]
-
-    def step(
-        self,
-        slots: np.ndarray,
-        joint: np.ndarray,
-        done: np.ndarray,
-        objects: dict[str, np.ndarray],
-        rewards: np.ndarray,
-        terminal: np.ndarray,
-        mt: np.ndarray,
-        pos: np.ndarray,
-    ) -> None:
-        """See :class:`moomdp.core.domain.CodedDynamics`."""
-        step_all(
-            slots, joint, done, objects["predator"], objects["prey"], self.predator_after, self.predator_cell,
-            self.prey_after, self.prey_cell, self.captured, self.leaving, self.late_terminal, mt, pos,
-            rewards, terminal,
-        )  # fmt: skip
+        predator_after, predator_cell = table("predator")
+        prey_after, prey_cell = table("prey")
+        captured = codec.codes["prey"][domain.captured]
+        leaving = codec.codes["prey"][domain.leaving]
+        late_terminal = bool(domain.late_terminal)
+        self.tables = (predator_after, predator_cell, prey_after, prey_cell, captured, leaving, late_terminal)
+        self.kernel = step_all
 
 
 @kernel
-def step_all(
-    slots, joint, done, predators, preys, predator_after, predator_cell, prey_after, prey_cell, captured,
-    leaving, late_terminal, mt, pos, out_reward, out_terminal,
-):  # fmt: skip
+def step_all(slots, joint, done, objects, out_reward, out_terminal, mt, pos, tables):  # fmt: skip
+    """See :class:`moomdp.core.domain.CodedDynamics`."""
+    predators, preys = objects
+    predator_after, predator_cell, prey_after, prey_cell, captured, leaving, late_terminal = tables
     n_moves = prey_after.shape[1]
     for i in range(len(slots)):
         s = slots[i]
