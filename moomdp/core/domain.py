@@ -72,11 +72,11 @@ The contract
         published code did.
     ``coded(codec)`` (optional)
         A compiled transition over coded states (:class:`CodedDynamics`), the fast path
-        of the env server and what the fused engine needs. None (the default) runs ``step`` on decoded states: slower,
-        but the same results, which :func:`moomdp.testing.check_domain` verifies for a
-        domain that has both. Import the compiled module inside ``coded``: agent nodes
-        import the domain but choose how their own kernels compile before any kernel
-        is defined.
+        of the env server, and what the fused engine needs. None (the default) runs
+        ``step`` on decoded states: slower, but the same results, which
+        :func:`moomdp.testing.check_domain` verifies for a domain that has both.
+        Import the compiled module inside ``coded``: agent nodes import the domain but
+        choose how their own kernels compile before any kernel is defined.
 
 States are plain data, :data:`~moomdp.core.formalism.State`: class name -> objects in id
 order -> attribute values, one list per object, in the class's attribute order.

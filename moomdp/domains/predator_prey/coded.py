@@ -24,7 +24,7 @@ class CodedPredatorPrey:
     def __init__(self, domain: Domain, codec: StateCodec) -> None:
         """``domain``: a PredatorPrey."""
         n, moves = domain.params.grid, domain.moves
-        
+
         def table(cls: str) -> tuple[np.ndarray, np.ndarray]:
             """Per code: the code after each move, and the cell (-1 off the grid)."""
             codes, values = codec.codes[cls], codec.values[cls]
