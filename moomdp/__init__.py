@@ -21,7 +21,7 @@ the domain interface, the wire format, the configuration), ``domains``, ``learne
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from moomdp import domains
 from moomdp.core.config import ConfigError, RunConfig
@@ -43,7 +43,7 @@ __all__ = [
     "domains",
     "run",
 ]
-MODES = ("loopback", "processes")
+MODES = ("loopback", "processes", "fused")
 
 
 def run(
@@ -54,7 +54,10 @@ def run(
     Args:
         mode: ``loopback``, every component in this process on the in-process bus; or
             ``processes``, each component in its own OS process over a Zenoh router on
-            127.0.0.1, as ``moomdp run`` does. Both give the same rows.
+            127.0.0.1, as ``moomdp run`` does; or ``fused``, no components, each
+            episode in one compiled loop in this process (built-in learners on a domain
+            with a compiled transition; :mod:`moomdp.runtime.fused`). All give the same
+            rows.
         out: where the outputs go (results.csv, config.json, summary.json, the plot);
             None writes none in loopback, and uses a temporary directory for processes.
         timeout: seconds to wait for a peer before giving up.
@@ -70,14 +73,19 @@ def run(
 
     if mode not in MODES:
         raise ConfigError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
-    if mode == "loopback":
-        orch = run_loopback(config, timeout, out=None if out is None else Path(out))
-        if out is not None:
-            from moomdp.app.outputs import write_outputs
+    if mode == "processes":
+        with tempfile.TemporaryDirectory(prefix="moomdp-run-") as scratch:
+            where = Path(out) if out is not None else Path(scratch)
+            run_processes(config, where, timeout)
+            return read_results(where / "results.csv")
+    if mode == "fused":
+        from moomdp.runtime.fused import FusedRun
 
-            write_outputs(Path(out), config, orch.rows, orch.summary())
-        return sorted(orch.rows)
-    with tempfile.TemporaryDirectory(prefix="moomdp-run-") as scratch:
-        where = Path(out) if out is not None else Path(scratch)
-        run_processes(config, where, timeout)
-        return read_results(where / "results.csv")
+        done: Any = FusedRun(config).run()
+    else:
+        done = run_loopback(config, timeout, out=None if out is None else Path(out))
+    if out is not None:
+        from moomdp.app.outputs import write_outputs
+
+        write_outputs(Path(out), config, done.rows, done.summary())
+    return sorted(done.rows)

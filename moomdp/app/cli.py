@@ -98,7 +98,14 @@ def parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="a whole run: router, env server, agents and orchestrator")
     _add_experiment(run)
-    run.add_argument("--loopback", action="store_true", help="all components in this process, no network")
+    mode = run.add_mutually_exclusive_group()
+    mode.add_argument("--loopback", action="store_true", help="all components in this process, no network")
+    mode.add_argument(
+        "--fused",
+        action="store_true",
+        help="no components: each episode in one compiled loop in this process, the same results; "
+        "built-in learners on a domain with a compiled transition, no checkpoints",
+    )
     _add_timeout(run, 60.0)
     _add_spin(run)
 
@@ -296,7 +303,16 @@ def _progress(config: RunConfig):
 
 def _cmd_run(args: argparse.Namespace) -> None:
     config = config_from_args(args)
-    if args.loopback:
+    if args.fused:
+        from moomdp.app.outputs import write_outputs
+        from moomdp.runtime.fused import FusedRun
+
+        fused = FusedRun(config)
+        with _progress(config) as bar:
+            fused.run(bar)
+        write_outputs(args.out, config, fused.rows, fused.summary())
+        rows = fused.rows
+    elif args.loopback:
         from moomdp.app.launch import run_loopback
         from moomdp.app.outputs import write_outputs
 

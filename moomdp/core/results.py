@@ -10,6 +10,9 @@ from collections.abc import Iterable, Sequence
 from dataclasses import astuple, dataclass, fields
 from pathlib import Path
 
+from moomdp.core.config import RunConfig
+from moomdp.core.schedule import Episode
+
 COLUMNS = ("algorithm", "trial", "episode", "steps", "return", "discounted_return", "qtable_entries")
 
 
@@ -25,6 +28,30 @@ class Row:
     ret: float
     discounted_return: float
     qtable_entries: float
+
+
+class Evaluations:
+    """The rows of a run's evaluations, made from its episodes' results as they come:
+    an evaluation's row is the means over its episodes, made at its last one."""
+
+    def __init__(self, config: RunConfig) -> None:
+        self.config = config
+        self.rows: list[Row] = []
+        self.open: dict[int, tuple[int, float, float]] = {}
+        """Per trial (on the wire), the (steps, return, discounted return) summed over its
+        evaluation in progress."""
+
+    def add(self, trial: int, e: Episode, steps: int, ret: float, disc: float, entries: float) -> None:
+        """The result of evaluation episode ``e`` of ``trial``; ``entries``: the Q-table
+        size (the table does not change during an evaluation)."""
+        total_steps, total_ret, total_disc = self.open.pop(trial, (0, 0.0, 0.0))
+        total = (total_steps + steps, total_ret + ret, total_disc + disc)
+        if not e.last:
+            self.open[trial] = total
+            return
+        n = self.config.eval_episodes
+        means = (total[0] / n, total[1] / n, total[2] / n)
+        self.rows.append(Row(*self.config.trial_of(trial), e.label, *means, entries))
 
 
 def write_results(path: Path, rows: Iterable[Row]) -> None:

@@ -27,8 +27,8 @@ import msgpack
 
 from moomdp.core.config import RunConfig
 from moomdp.core.protocol import Keys, ProtocolError, Rejections, decode, encode, field, int_row, sender
-from moomdp.core.results import Row
-from moomdp.core.schedule import Episode, trial_schedule
+from moomdp.core.results import Evaluations, Row
+from moomdp.core.schedule import trial_schedule
 from moomdp.runtime.bus import Bus
 from moomdp.runtime.checkpoint import read_manifests, write_manifest
 from moomdp.runtime.component import Component, RunError, claim, config_digest
@@ -81,9 +81,7 @@ class Orchestrator(Component):
         self.last_sent: dict[int, int] = {}
         self.started_at: dict[int, float] = {}
         self.wall_time: dict[int, float] = {}
-        self.rows: list[Row] = []
-        # trial -> (steps, return, discounted return) summed over its evaluation in progress
-        self.evaluating: dict[int, tuple[int, float, float]] = {}
+        self.evaluations = Evaluations(config)
         self.reports: dict[str, dict] = {}
         self.env_steps = 0
         self.trial_steps: Counter[int] = Counter()  # a run lasts as long as its longest trial
@@ -233,7 +231,7 @@ class Orchestrator(Component):
             "elapsed": {str(t): now - s for t, s in self.started_at.items()},
             "wall_time": {str(t): s for t, s in self.wall_time.items()},
             "rows": [list(astuple(r)) for r in self.rows],
-            "evaluating": {str(t): list(v) for t, v in self.evaluating.items()},
+            "evaluating": {str(t): list(v) for t, v in self.evaluations.open.items()},
             "env_steps": self.env_steps,
             "trial_steps": {str(t): n for t, n in self.trial_steps.items()},
             "episodes_done": self.episodes_done,
@@ -248,8 +246,8 @@ class Orchestrator(Component):
         self.held = [list(c) for c in state["held"]]
         self.started_at = {int(t): now - s for t, s in state["elapsed"].items()}
         self.wall_time = {int(t): s for t, s in state["wall_time"].items()}
-        self.rows = [Row(*r) for r in state["rows"]]
-        self.evaluating = {int(t): tuple(v) for t, v in state["evaluating"].items()}
+        self.evaluations.rows = [Row(*r) for r in state["rows"]]
+        self.evaluations.open = {int(t): tuple(v) for t, v in state["evaluating"].items()}
         self.env_steps, self.episodes_done = state["env_steps"], state["episodes_done"]
         self.trial_steps = Counter({int(t): n for t, n in state.get("trial_steps", {}).items()})
         self.next_checkpoint = state["next_checkpoint"]
@@ -350,7 +348,7 @@ class Orchestrator(Component):
             self.trial_steps[trial] += steps
             self.episodes_done += 1
             if e.evaluation:
-                self._evaluated(trial, e, steps, ret, disc, entries)
+                self.evaluations.add(trial, e, steps, ret, disc, entries)
             if self.progress is not None:
                 self.progress.update(1)
             elapsed = self.last_news - self.started_at[trial]
@@ -364,7 +362,7 @@ class Orchestrator(Component):
             if over_time:
                 self.log.warning("trial %d stopped at its time limit after episode %d", trial, episode)
             del self.next_episode[trial], self.last_sent[trial]
-            self.evaluating.pop(trial, None)  # an evaluation cut short by the time limit
+            self.evaluations.open.pop(trial, None)  # an evaluation cut short by the time limit
             self.wall_time[trial] = elapsed
             released.append(trial)
             if self.pending:
@@ -384,18 +382,6 @@ class Orchestrator(Component):
             self.rows.sort()
             self.run_time = (self.run_time[0], self.stopping)
             self._stop()
-
-    def _evaluated(self, trial: int, e: Episode, steps: int, ret: float, disc: float, entries: float) -> None:
-        """Add an evaluation episode to its evaluation; the last one makes its row, the
-        means over the evaluation's episodes (the table does not change during one)."""
-        total_steps, total_ret, total_disc = self.evaluating.pop(trial, (0, 0.0, 0.0))
-        total = (total_steps + steps, total_ret + ret, total_disc + disc)
-        if not e.last:
-            self.evaluating[trial] = total
-            return
-        n = self.config.eval_episodes
-        means = (total[0] / n, total[1] / n, total[2] / n)
-        self.rows.append(Row(*self.config.trial_of(trial), e.label, *means, entries))
 
     def _stop(self) -> None:
         """Ask everyone to stop; the orchestrator leaves last, once all have left."""
@@ -448,6 +434,11 @@ class Orchestrator(Component):
                 f"orchestrator: timed out after {self.timeout:g} s waiting for "
                 f"{', '.join(missing)} to join run {self.config.run_id}"
             )
+
+    @property
+    def rows(self) -> list[Row]:
+        """results.csv's rows so far: one per evaluation."""
+        return self.evaluations.rows
 
     def summary(self) -> dict[str, Any]:
         """What the run did and how fast: not part of the deterministic results."""
