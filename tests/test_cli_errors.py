@@ -232,3 +232,17 @@ def test_domain_parameters_from_a_file_that_flags_override(tmp_path):
     done = moomdp("run", "--loopback", "--domain-args", str(tmp_path / "none.json"))
     missing = f"moomdp run: error: --domain-args {tmp_path}/none.json:"
     assert one_line_error(done, done.stderr).startswith(missing)
+
+
+def test_what_the_fused_engine_cannot_run(tmp_path):
+    done = moomdp("run", "--fused", "--domain", "climbing", "--out", str(tmp_path))
+    assert done.returncode == 1
+    assert one_line_error(done, done.stderr) == (
+        "moomdp run: error: domain climbing has no compiled transition (Domain.coded), which the fused "
+        "engine runs"
+    )
+    assert not any(tmp_path.iterdir())
+    done = moomdp("run", "--fused", "--loopback")
+    assert done.returncode == 2
+    line = one_line_error(done, done.stderr)
+    assert line.endswith("argument --loopback: not allowed with argument --fused")

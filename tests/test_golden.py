@@ -9,7 +9,7 @@ import hashlib
 
 import pytest
 
-from moomdp.app.launch import run_loopback
+from moomdp import run
 from moomdp.core.config import RunConfig
 from moomdp.core.results import write_results
 
@@ -21,9 +21,10 @@ PINNED = {
 }
 
 
+@pytest.mark.parametrize("mode", ["loopback", "fused"])
 @pytest.mark.parametrize("algorithm", sorted(PINNED))
-def test_results_are_the_pinned_ones(algorithm, tmp_path):
-    rows = run_loopback(RunConfig(algorithm=algorithm, trials=2, episodes=40, eval_every=20, seed=11)).rows
+def test_results_are_the_pinned_ones(algorithm, mode, tmp_path):
+    rows = run(RunConfig(algorithm=algorithm, trials=2, episodes=40, eval_every=20, seed=11), mode)
     write_results(tmp_path / "results.csv", rows)
     text = (tmp_path / "results.csv").read_text()
     digest, first_row = PINNED[algorithm]
