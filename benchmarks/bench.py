@@ -11,12 +11,13 @@
    echo processes and back (a step's fan-out and fan-in, with no work in it);
 2. the distributed step latency with K = 1 (one trial per message) and its ratio to
    that floor and to the fan-out;
-3. environment steps per second, loopback and distributed, K = 1 and K = 70, of
-   Goldmine and of Predator-Prey (a domain whose compiled step draws the preys' moves,
-   and whose agents see through sight tables), and the distributed / loopback ratio:
-   the median of rounds that alternate the two modes, since a shared machine's load
-   changes within minutes; and one Goldmine trial's rates over those of the
-   plain-Python DOO-Q of ``plain_dooq.py``, run in the same rounds;
+3. environment steps per second, loopback, fused (``moomdp run --fused``) and
+   distributed, K = 1 and K = 70, of Goldmine and of Predator-Prey (a domain whose
+   compiled step draws the preys' moves, and whose agents see through sight tables),
+   and the distributed / loopback ratio: the median of rounds that alternate the
+   modes, since a shared machine's load changes within minutes; and one Goldmine
+   trial's rates over those of the plain-Python DOO-Q of ``plain_dooq.py``, run in the
+   same rounds;
 4. the peak memory of every process of a distributed 5000-episode DOO-Q trial: RSS,
    and PSS and private (USS), as RSS counts every shared library page in full. The
    agents run the kernels compiled ahead of time when they are built (the line says);
@@ -50,6 +51,7 @@ from moomdp.core import compiled
 from moomdp.core.codec import StateCodec
 from moomdp.core.config import RunConfig
 from moomdp.core.protocol import STATE_COLUMNS, column_bytes, encode
+from moomdp.runtime.fused import FusedRun
 
 PING, PONG = "bench/ping", "bench/pong"
 
@@ -170,6 +172,10 @@ def loopback(config: RunConfig) -> dict:
     return run_loopback(config).summary()
 
 
+def fused(config: RunConfig) -> dict:
+    return FusedRun(config).run().summary()
+
+
 def scaling(episodes: int) -> list[tuple[str, int, int, int, float, float]]:
     rows = []
     for grid, miners in [(5, 3), (5, 6), (5, 12), (10, 3), (20, 3)]:
@@ -270,27 +276,32 @@ def main() -> None:
     }
     for domain in ("goldmine", "predator-prey"):  # loads the kernels, which the first round would pay for
         loopback(RunConfig(domain=domain, trials=1, episodes=2))
-    # per (domain, K), one (loopback, distributed) pair of rates per round; per round, the plain script's
-    rates: dict[tuple[str, int], list[tuple[float, float]]] = {k: [] for k in configs}
+        fused(RunConfig(domain=domain, trials=1, episodes=2))
+    # per (domain, K), the (loopback, fused, distributed) rates of each round; per round, the plain script's
+    modes = (loopback, fused, distributed)
+    rates: dict[tuple[str, int], list[tuple[float, ...]]] = {k: [] for k in configs}
     plain = []
     for _ in range(rounds):
         for k, c in configs.items():
-            rates[k].append((loopback(c)["env_steps_per_second"], distributed(c)["env_steps_per_second"]))
+            rates[k].append(tuple(mode(c)["env_steps_per_second"] for mode in modes))
         steps, seconds = plain_dooq.run(300 if quick else 2000, seed=1)
         plain.append(steps / seconds)
-    latency = 1 / statistics.median(d for _, d in rates["goldmine", 1])
+    latency = 1 / statistics.median(d for *_, d in rates["goldmine", 1])
     print(
         f"2. distributed step latency, Goldmine, K = 1: {latency * 1e3:.3f} ms = {latency / floor:.1f} x"
         f" the floor ({latency / fan_out:.1f} x the fan-out)"
     )
-    print(f"3. env steps/s, medians of {rounds} rounds, each running loopback then distributed")
-    print("   domain          K        loopback   distributed   distributed/loopback (per round)")
+    print(f"3. env steps/s, medians of {rounds} rounds, each running loopback, fused, then distributed")
+    print("   domain          K        loopback        fused   distributed   distributed/loopback (by round)")
     for (domain, k), runs in rates.items():
-        loop, dist = statistics.median(r for r, _ in runs), statistics.median(d for _, d in runs)
-        ratio = statistics.median(d / r for r, d in runs)
-        each = ", ".join(f"{d / r:.2f}" for r, d in runs)
-        print(f"   {domain:<15} {k:<3} {loop:>13,.0f}  {dist:>12,.0f}   {ratio:>6.2f} ({each})", flush=True)
-    for mode, i in (("loopback", 0), ("distributed", 1)):
+        loop, fast, dist = (statistics.median(r[i] for r in runs) for i in range(3))
+        ratio = statistics.median(d / r for r, _, d in runs)
+        each = ", ".join(f"{d / r:.2f}" for r, _, d in runs)
+        print(
+            f"   {domain:<15} {k:<3} {loop:>13,.0f} {fast:>12,.0f}  {dist:>12,.0f}   {ratio:>6.2f} ({each})",
+            flush=True,
+        )
+    for mode, i in (("loopback", 0), ("fused", 1), ("distributed", 2)):
         each = [r[i] / p for r, p in zip(rates["goldmine", 1], plain)]
         print(
             f"   Goldmine, K = 1, {mode} / the plain script (benchmarks/plain_dooq.py,"

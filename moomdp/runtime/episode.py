@@ -180,7 +180,7 @@ class Environments:
         )  # fmt: skip
 
 
-@kernel
+@kernel(inline=True)  # into the fused engine's loop; the env server calls it from Python
 def gather(slots, first, episode, step, evaluation, done, reward, out_u4, out_u1, out_reward):  # fmt: skip
     for i in range(len(slots)):
         s = slots[i]
@@ -189,7 +189,7 @@ def gather(slots, first, episode, step, evaluation, done, reward, out_u4, out_u1
         out_reward[i] = reward[s]
 
 
-@kernel
+@kernel(inline=True)  # into the fused engine's loop; the env server calls it from Python
 def record(slots, rewards, terminal, gamma, step, cap, done, reward, ret, discounted):  # fmt: skip
     """Count each running entry's step, its reward and returns, and whether it ended."""
     for i in range(len(slots)):
@@ -219,7 +219,7 @@ def move_table(roles: Sequence[Role], n_agents: int) -> np.ndarray:
     return table
 
 
-@kernel
+@kernel(inline=True)  # into the fused engine's loop; the env server calls it from Python
 def joint_actions(replies, slots, done, moves, joint, ended) -> int:  # fmt: skip
     """Each running entry's joint action from the nodes' action bytes ``replies``
     (node, entry): node ``a``'s action ``u`` is action ``moves[a, u, k]`` of agent

@@ -26,6 +26,7 @@ import functools
 import hashlib
 import inspect
 import logging
+import operator
 import time
 import types
 from collections import Counter
@@ -106,6 +107,7 @@ class FusedRun:
         self.joint_read = joint_in
         self.mine = np.arange(1)
         self.answers = [(np.zeros(1, np.uint8), np.zeros(1, np.uint32)) for _ in range(n_nodes)]
+        self.learners: tuple = (None, [], ())  # the agents, their tables' arrays, what the kernel takes
         self.episode_ticks = compiled_ticks(envs.dynamics.kernel)
         self.step_tables = envs.dynamics.tables
         self.publish_joint = bool(config.observes_joint.any())
@@ -163,15 +165,8 @@ class FusedRun:
 
     def _ticks(self, slot: int, agents: list[LearningAgent]) -> bool:
         """Up to TICKS_PER_CALL ticks of ``slot``'s episode; whether it ended."""
-        learners = []
-        for agent, (actions, sizes) in zip(agents, self.answers):
+        for agent in agents:
             agent.table.reserve(TICKS_PER_CALL)
-            joint = self.joint_read if agent.observes_joint else NO_JOINT
-            learners.append((
-                self.mine, joint, agent.first, agent.track, agent.mt, agent.pos, agent.table.arrays(),
-                agent.values, agent.views, agent.layout, agent.sight, agent.acts_on, agent.available, actions,
-                sizes,
-            ))  # fmt: skip
         e = self.envs
         env = (
             e.first, e.gamma, e.episode, e.step, e.evaluation, e.done, e.reward, e.cap, e.ret, e.discounted,
@@ -179,8 +174,26 @@ class FusedRun:
         )  # fmt: skip
         message = (self.u4, self.u1, self.reward, self.objects, self.joint_in, self.entries)
         return self.episode_ticks(
-            TICKS_PER_CALL, slot, env, e.classes, self.step_tables, message, self.tick, tuple(learners)
+            TICKS_PER_CALL, slot, env, e.classes, self.step_tables, message, self.tick, self._learners(agents)
         )
+
+    def _learners(self, agents: list[LearningAgent]) -> tuple:
+        """What ``episode_ticks`` takes of each of ``agents``: made again only when one of
+        their tables' arrays was replaced (growing in place keeps them)."""
+        tables = [agent.table.arrays() for agent in agents]
+        kept_agents, kept_tables, learners = self.learners
+        if kept_agents is agents and all(map(operator.is_, tables, kept_tables)):
+            return learners
+        learners = tuple(
+            (
+                self.mine, self.joint_read if agent.observes_joint else NO_JOINT, agent.first, agent.track,
+                agent.mt, agent.pos, table, agent.values, agent.views, agent.layout, agent.sight,
+                agent.acts_on, agent.available, actions, sizes,
+            )
+            for agent, table, (actions, sizes) in zip(agents, tables, self.answers)
+        )  # fmt: skip
+        self.learners = (agents, tables, learners)
+        return learners
 
     def summary(self) -> dict[str, Any]:
         """What the run did and how fast, with the orchestrator's keys (no messages)."""
