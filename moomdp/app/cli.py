@@ -114,16 +114,21 @@ def parser() -> argparse.ArgumentParser:
     exp.add_argument(
         "--algorithms", default="dooq,dql,maql,saql", help="comma-separated (default: %(default)s)"
     )
-    exp.add_argument("--loopback", action="store_true", help="each chunk in one process, no network")
+    mode = exp.add_mutually_exclusive_group()
+    mode.add_argument("--loopback", action="store_true", help="each chunk in one process, no network")
+    mode.add_argument(
+        "--fused", action="store_true", help="each chunk in one process, fused (see moomdp run --help)"
+    )
     exp.add_argument(
         "--chunk",
         help="trials per run, the unit of resumption: N, or ALGORITHM=N for one, comma-separated "
-        "(default: 10 with --loopback; else every trial of an algorithm in one run)",
+        "(default: 10 with --loopback or --fused; else every trial of an algorithm in one run)",
     )
     exp.add_argument(
         "--workers",
         type=int,
-        help="runs at once, for the cores (default: 2 with --loopback; else 1, and a SAQL run beside it)",
+        help="runs at once, for the cores (default: 2 with --loopback or --fused; else 1, and a SAQL run "
+        "beside it)",
     )
     _add_timeout(exp, 60.0)
     _add_spin(exp, "0 when runs go side by side, as by default; else 2")
@@ -337,12 +342,14 @@ def _cmd_experiment(args: argparse.Namespace) -> None:
     unknown = [a for a in algorithms if a not in ALGORITHMS]
     if unknown or not algorithms:
         raise ConfigError(f"unknown algorithms {', '.join(unknown)} (choose from {', '.join(ALGORITHMS)})")
-    chunk = chunk_sizes(args.chunk, algorithms, base.trials, args.loopback)
+    in_process = args.loopback or args.fused
+    chunk = chunk_sizes(args.chunk, algorithms, base.trials, in_process)
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers must be at least 1")
-    workers = args.workers or (LOOPBACK_WORKERS if args.loopback else PAIRED)
-    flags = ["--timeout", str(args.timeout), *_spin_flags(args, default_spin_ms(args.loopback, workers))]
-    run_experiment(base, algorithms, args.out, args.loopback, chunk, workers, flags)
+    workers = args.workers or (LOOPBACK_WORKERS if in_process else PAIRED)
+    mode = ["--loopback"] if args.loopback else ["--fused"] if args.fused else []
+    flags = [*mode, "--timeout", str(args.timeout), *_spin_flags(args, default_spin_ms(in_process, workers))]
+    run_experiment(base, algorithms, args.out, chunk, workers, flags)
 
 
 def _cmd_orchestrator(args: argparse.Namespace) -> None:

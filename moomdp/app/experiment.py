@@ -1,7 +1,7 @@
 """``moomdp experiment``: the paper's comparison, every algorithm on the same states.
 
 The trials of each algorithm run in chunks, each chunk a ``moomdp run`` of its own
-(loopback or distributed) in ``DIR/<algorithm>/trials-<a>-<b>/``; DOO-Q's, DQL's and
+(loopback, fused or distributed) in ``DIR/<algorithm>/trials-<a>-<b>/``; DOO-Q's, DQL's and
 MAQL's, whose nodes are alike, share their chunks (:func:`run_groups`, in
 ``DIR/dooq+dql+maql/``), so one tick serves all three. Up to ``workers`` chunks run at
 once so the trials spread over the cores (distributed, by default one at a time with a
@@ -144,12 +144,12 @@ def run_experiment(
     base: RunConfig,
     algorithms: Sequence[str],
     out: Path,
-    loopback: bool,
     chunk: dict[str, int],
     workers: int,
     flags: Sequence[str],
 ) -> list[Row]:
-    """Run (or resume) every algorithm; write the merged results and the reports."""
+    """Run (or resume) every algorithm; write the merged results and the reports.
+    ``flags`` go to every chunk's ``moomdp run`` (its mode among them)."""
     from moomdp.app.flags import config_flags
     from moomdp.app.launch import cli_process
 
@@ -171,14 +171,7 @@ def run_experiment(
             while (next_run := startable(todo, [item[1] for item in running], workers)) is not None:
                 part, where = todo.pop(next_run)
                 where.mkdir(parents=True, exist_ok=True)
-                args = [
-                    "run",
-                    *(["--loopback"] if loopback else []),
-                    *config_flags(part),
-                    *flags,
-                    "--out",
-                    str(where),
-                ]
+                args = ["run", *config_flags(part), *flags, "--out", str(where)]
                 log = open(where / "log.txt", "w")
                 running.append((cli_process(args, stdout=log, stderr=log), part, where, time.monotonic()))
             time.sleep(0.2)

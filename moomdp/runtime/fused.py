@@ -9,9 +9,9 @@ and its kernels, the domain's compiled transition (:class:`CodedDynamics`), each
 agent's :class:`LearningAgent` with its own Q-table, generator and ``learn_entries``
 kernel; but a whole episode's ticks in one compiled call, back in Python only when the
 episode ends or the Q-tables must grow. A tick's entries are what a state message
-carries; an agent's learner still sees only its own entries, answers with its own
-action and never another agent's action (but MAQL's, as the state message carries
-it). Trials run one after another, which gives every trial the numbers it has in any
+carries; each agent's learner answers with its own action and never sees another
+agent's (but for MAQL's, which learn from the joint action a state message carries).
+Trials run one after another, which gives every trial the numbers it has in any
 batch (a trial's numbers depend only on its own episode sequence), so results.csv is
 the components' byte for byte (``tests/test_fused.py``).
 
