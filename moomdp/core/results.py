@@ -6,9 +6,10 @@ import csv
 import math
 import statistics
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import astuple, dataclass, fields
 from pathlib import Path
+from typing import Any
 
 from moomdp.core.config import RunConfig
 from moomdp.core.schedule import Episode
@@ -52,6 +53,27 @@ class Evaluations:
         n = self.config.eval_episodes
         means = (total[0] / n, total[1] / n, total[2] / n)
         self.rows.append(Row(*self.config.trial_of(trial), e.label, *means, entries))
+
+
+def run_summary(
+    config: RunConfig,
+    seconds: float,
+    env_steps: int,
+    episodes: int,
+    trial_seconds: Mapping[int, float],
+    trial_steps: Mapping[int, int],
+) -> dict[str, Any]:
+    """summary.json's counts and speeds of a run that took ``seconds``; per trial (on the
+    wire) its wall time and steps. Not part of the deterministic results."""
+    label = config.trial_label
+    return {
+        "env_steps": env_steps,
+        "episodes": episodes,
+        "run_seconds": round(seconds, 3),
+        "env_steps_per_second": round(env_steps / seconds, 1) if seconds else None,
+        "trial_seconds": {label(t): round(s, 3) for t, s in sorted(trial_seconds.items())},
+        "trial_steps": {label(t): n for t, n in sorted(trial_steps.items())},
+    }
 
 
 def write_results(path: Path, rows: Iterable[Row]) -> None:

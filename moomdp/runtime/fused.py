@@ -40,7 +40,7 @@ from numba import literal_unroll
 from moomdp.core.compiled import kernel, source_digest
 from moomdp.core.config import RunConfig
 from moomdp.core.evaluation_starts import EvaluationStarts
-from moomdp.core.results import Evaluations, Row
+from moomdp.core.results import Evaluations, Row, run_summary
 from moomdp.core.schedule import trial_schedule
 from moomdp.learners.agent import CODE, NO_JOINT, Entries, LearningAgent, learn_entries
 from moomdp.runtime.component import RunError
@@ -198,17 +198,8 @@ class FusedRun:
     def summary(self) -> dict[str, Any]:
         """What the run did and how fast, with the orchestrator's keys (no messages)."""
         seconds = self.run_time[1] - self.run_time[0]
-        label = self.config.trial_label
-        return {
-            "env_steps": self.env_steps,
-            "episodes": self.episodes_done,
-            "run_seconds": round(seconds, 3),
-            "env_steps_per_second": round(self.env_steps / seconds, 1) if seconds else None,
-            "trial_seconds": {label(t): round(s, 3) for t, s in sorted(self.wall_time.items())},
-            "trial_steps": {label(t): n for t, n in sorted(self.trial_steps.items())},
-            "rejected_messages": {},
-            "dropped_messages": {},
-        }
+        counts = (self.env_steps, self.episodes_done, self.wall_time, self.trial_steps)
+        return run_summary(self.config, seconds, *counts) | {"rejected_messages": {}, "dropped_messages": {}}
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:

@@ -27,7 +27,7 @@ import msgpack
 
 from moomdp.core.config import RunConfig
 from moomdp.core.protocol import Keys, ProtocolError, Rejections, decode, encode, field, int_row, sender
-from moomdp.core.results import Evaluations, Row
+from moomdp.core.results import Evaluations, Row, run_summary
 from moomdp.core.schedule import trial_schedule
 from moomdp.runtime.bus import Bus
 from moomdp.runtime.checkpoint import read_manifests, write_manifest
@@ -443,14 +443,8 @@ class Orchestrator(Component):
     def summary(self) -> dict[str, Any]:
         """What the run did and how fast: not part of the deterministic results."""
         seconds = self.run_time[1] - self.run_time[0]
-        label = self.config.trial_label
-        return {
-            "env_steps": self.env_steps,
-            "episodes": self.episodes_done,
-            "run_seconds": round(seconds, 3),
-            "env_steps_per_second": round(self.env_steps / seconds, 1) if seconds else None,
-            "trial_seconds": {label(t): round(s, 3) for t, s in sorted(self.wall_time.items())},
-            "trial_steps": {label(t): n for t, n in sorted(self.trial_steps.items())},
+        counts = (self.env_steps, self.episodes_done, self.wall_time, self.trial_steps)
+        return run_summary(self.config, seconds, *counts) | {
             "rejected_messages": {"orchestrator": self.rejections.summary()}
             | {ident: r["rejected"] for ident, r in sorted(self.reports.items())},
             "dropped_messages": {ident: r["dropped"] for ident, r in sorted(self.reports.items())},
