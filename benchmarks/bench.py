@@ -7,8 +7,12 @@
    runtime's own work is mostly interpreter time;
 1. the Zenoh round-trip floor: two processes ping-pong on 127.0.0.1 with a payload the
    size of one K = 1 step message, one of them hosting the routing and the other
-   connected to it, as the env server and an agent are in a run; and the same to three
-   echo processes and back (a step's fan-out and fan-in, with no work in it);
+   connected to it, as the env server and an agent are in a run; the same to three
+   echo processes and back (a step's fan-out and fan-in, with no work in it); and that
+   again with a step's work in it, each echo spinning for an agent's share of a
+   one-trial tick and this process for the env server's (``TICK_WORK``, measured in
+   loopback by ``tick.py``): what a distributed step would take if the components cost
+   nothing but their work;
 2. the distributed step latency with K = 1 (one trial per message) and its ratio to
    that floor and to the fan-out;
 3. environment steps per second, loopback, fused (``moomdp run --fused``) and
@@ -54,6 +58,11 @@ from moomdp.core.protocol import STATE_COLUMNS, column_bytes, encode
 from moomdp.runtime.fused import FusedRun
 
 PING, PONG = "bench/ping", "bench/pong"
+TICK_WORK = (29e-6, 16e-6)
+"""The work of a one-trial Goldmine tick in seconds, the env server's and each agent's:
+``python benchmarks/tick.py --episodes 150`` [2026-12-25 d754b10] gave 29 us of the env
+server's handlers (three answers read and checked, the step, the state message) and 16 us
+per agent (its message read, its compiled call and its answer)."""
 
 
 def step_message_size() -> int:
@@ -66,14 +75,30 @@ def step_message_size() -> int:
     return len(encode("state", "goldmine", tick=123456, objects=objects, **entry))
 
 
-def pong(endpoint: str, ident: str) -> None:
-    """A far end of the round trip: echo every ping on its own key until told to stop."""
+def spin(seconds: float) -> None:
+    """Keep the CPU busy for ``seconds``, as a handler's work does."""
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        pass
+
+
+def pong(endpoint: str, ident: str, work: float) -> None:
+    """A far end of the round trip: echo every ping on its own key, after ``work``
+    seconds of spinning, until told to stop."""
     from moomdp.runtime.zenoh_bus import ZenohBus, zenoh_config
 
     bus = ZenohBus(zenoh_config("client", [endpoint]))
     done = []
     reply = f"{PONG}/{ident}"
-    bus.subscribe(PING, lambda k, p: done.append(1) if p == b"stop" else bus.publish(reply, p), stream=True)
+
+    def answer(key: str, payload: bytes) -> None:
+        if payload == b"stop":
+            done.append(1)
+            return
+        spin(work)
+        bus.publish(reply, payload)
+
+    bus.subscribe(PING, answer, stream=True)
     try:
         while not done:
             bus.dispatch(0.1)
@@ -81,14 +106,18 @@ def pong(endpoint: str, ident: str) -> None:
         bus.close()
 
 
-def round_trip_floor(n: int, echoes: int = 1) -> tuple[float, int]:
+def round_trip_floor(n: int, echoes: int = 1, work: tuple[float, float] = (0.0, 0.0)) -> tuple[float, int]:
     """Median round trip (s) between this process, which routes, and ``echoes`` echo
-    processes (a round ends when all have answered), and the payload's size."""
+    processes (a round ends when all have answered), and the payload's size. ``work``:
+    the seconds this process spins before each ping, and each echo before it answers."""
     from moomdp.runtime.zenoh_bus import ZenohBus, zenoh_config
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     bus = ZenohBus(zenoh_config("router", listen=[endpoint]))
-    procs = [subprocess.Popen([sys.executable, __file__, "--pong", endpoint, str(i)]) for i in range(echoes)]
+    procs = [
+        subprocess.Popen([sys.executable, __file__, "--pong", endpoint, str(i), str(work[1])])
+        for i in range(echoes)
+    ]
     try:
         got: set[str] = set()
         bus.subscribe(f"{PONG}/*", lambda k, p: got.add(k), stream=True)
@@ -104,6 +133,7 @@ def round_trip_floor(n: int, echoes: int = 1) -> tuple[float, int]:
         for _ in range(n):
             got.clear()
             start = time.perf_counter()
+            spin(work[0])
             bus.publish(PING, payload)
             while len(got) < echoes:
                 if bus.dispatch(1.0) == 0 and time.perf_counter() - start > 10:
@@ -252,10 +282,10 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="short runs everywhere")
     p.add_argument("--png", type=Path, default=Path(__file__).resolve().parent / "scaling.png")
-    p.add_argument("--pong", nargs=2, metavar=("ENDPOINT", "ID"), help=argparse.SUPPRESS)
+    p.add_argument("--pong", nargs=3, metavar=("ENDPOINT", "ID", "WORK"), help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.pong:
-        pong(*args.pong)
+        pong(args.pong[0], args.pong[1], float(args.pong[2]))
         return
     if not args.png.parent.is_dir():  # before the runs, not after ten minutes of them
         p.error(f"--png: no directory {args.png.parent}")
@@ -264,8 +294,13 @@ def main() -> None:
     print(f"0. this machine runs sum(range(1000)) in {interpreter_speed() * 1e6:.1f} us (CPython)")
     floor, size = round_trip_floor(500 if quick else 3000)
     fan_out = round_trip_floor(500 if quick else 3000, echoes=3)[0]
+    with_work = round_trip_floor(500 if quick else 3000, echoes=3, work=TICK_WORK)[0]
     print(f"1. Zenoh round-trip floor ({size}-byte payload, two processes): {floor * 1e3:.3f} ms median;")
-    print(f"   to three processes and back, as a step's messages go: {fan_out * 1e3:.3f} ms")
+    print(f"   to three processes and back, as a step's messages go: {fan_out * 1e3:.3f} ms;")
+    print(
+        f"   the same with a tick's work in it ({TICK_WORK[0] * 1e6:.0f} us here, {TICK_WORK[1] * 1e6:.0f} us"
+        f" in each echo): {with_work * 1e3:.3f} ms ({with_work / fan_out:.2f} x the fan-out)"
+    )
 
     rounds = 1 if quick else 3
     episodes = {1: 30 if quick else 100, 70: 5 if quick else 20}
@@ -289,7 +324,7 @@ def main() -> None:
     latency = 1 / statistics.median(d for *_, d in rates["goldmine", 1])
     print(
         f"2. distributed step latency, Goldmine, K = 1: {latency * 1e3:.3f} ms = {latency / floor:.1f} x"
-        f" the floor ({latency / fan_out:.1f} x the fan-out)"
+        f" the floor ({latency / fan_out:.1f} x the fan-out, {latency / with_work:.1f} x with the work)"
     )
     print(f"3. env steps/s, medians of {rounds} rounds, each running loopback, fused, then distributed")
     print("   domain          K        loopback        fused   distributed   distributed/loopback (by round)")
