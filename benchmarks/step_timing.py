@@ -30,9 +30,27 @@ MARKS = Path(__file__).resolve().parent / "step_marks"
 """The directory of the ``sitecustomize`` module that wraps the handlers."""
 
 
-def milestones(stamps: Path) -> dict[str, list[tuple[str, int]]]:
-    """Per process (its component id), its marks in order: (mark, who, ns)."""
+def milestones(stamps: Path) -> dict[str, list[tuple]]:
+    """Per process (its component id), its marks in order: (mark, agent, wall ns, CPU ns)."""
     return {f.stem.rsplit("-", 1)[0]: np.load(f, allow_pickle=True).tolist() for f in stamps.glob("*.npy")}
+
+
+def spans(marks: list[tuple], start: str, end: str, clock: int) -> list[int]:
+    """The ns from each ``start`` mark to the ``end`` mark after it, on ``clock`` (2: the
+    wall, 3: the thread's CPU)."""
+    out, since = [], None
+    for mark, _, *times in marks:
+        if mark == start:
+            since = times[clock - 2]
+        elif mark == end and since is not None:
+            out.append(times[clock - 2] - since)
+            since = None
+    return out
+
+
+def middle(values: list[int]) -> float:
+    """The median of the middle 60%, in us."""
+    return statistics.median(values[int(len(values) * 0.2) : int(len(values) * 0.8)]) / 1e3
 
 
 def main() -> None:
@@ -48,29 +66,37 @@ def main() -> None:
             run_processes(config, Path(out), 60.0, bus_flags=["--spin-ms", args.spin_ms])
         marks = milestones(Path(stamps))
     env = marks.pop("env-server")
-    published = [t for mark, _, t in env if mark == "state"]
-    answers = [(who, t) for mark, who, t in env if mark == "answer"]
-    agents = sorted(a for a in marks if a.startswith("miner"))
-    ticks = min(len(published) - 1, *(sum(m == "received" for m, _, _ in marks[a]) for a in agents))
-    parts: dict[str, list[float]] = {}
+    published = [wall for mark, _, wall, _ in env if mark == "state"]
+    answers = [(who, wall) for mark, who, wall, _ in env if mark == "answer"]
+    agents = sorted(marks)
+    ticks = min(len(published) - 1, *(sum(m[0] == "received" for m in marks[a]) for a in agents))
+    walls: dict[str, list[int]] = {}
     for a in agents:
-        received = [t for m, _, t in marks[a] if m == "received"]
-        sent = [t for m, _, t in marks[a] if m == "published"]
-        back = [t for who, t in answers if who == a]
+        received = [wall for mark, _, wall, _ in marks[a] if mark == "received"]
+        sent = [wall for mark, _, wall, _ in marks[a] if mark == "published"]
+        back = [wall for who, wall in answers if who == a]
         for k in range(ticks):
-            parts.setdefault(f"state to {a}'s handler", []).append(received[k] - published[k])
-            parts.setdefault(f"{a}'s handler", []).append(sent[k] - received[k])
-            parts.setdefault(f"{a}'s answer to the env server's handler", []).append(back[k] - sent[k])
-    last = [max(t for who, t in answers[k * len(agents) : (k + 1) * len(agents)]) for k in range(ticks)]
-    parts["the last answer's handler to the next state published"] = [
+            walls.setdefault(f"state to {a}'s handler", []).append(received[k] - published[k])
+            walls.setdefault(f"{a}'s handler", []).append(sent[k] - received[k])
+            walls.setdefault(f"{a}'s answer to the env server's handler", []).append(back[k] - sent[k])
+    last = [max(wall for _, wall in answers[k * len(agents) : (k + 1) * len(agents)]) for k in range(ticks)]
+    walls["the last answer's handler to the next state published"] = [
         published[k + 1] - last[k] for k in range(ticks)
     ]
-    parts["whole step (state to next state)"] = [published[k + 1] - published[k] for k in range(ticks)]
-    lo, hi = int(ticks * 0.2), int(ticks * 0.8)
-    print(f"one trial, distributed, {ticks:,} steps (the middle {hi - lo:,}), --spin-ms {args.spin_ms}")
-    for part, values in parts.items():
-        middle = values[lo:hi]
-        print(f"  {part:<55} {statistics.median(middle) / 1e3:8.1f} us")
+    walls["whole step (state to next state)"] = [published[k + 1] - published[k] for k in range(ticks)]
+    print(f"one trial, distributed, {ticks:,} steps (medians of the middle 60%), --spin-ms {args.spin_ms}")
+    print("  wall time")
+    for part, values in walls.items():
+        print(f"    {part:<55} {middle(values):8.1f} us")
+    print(f"  {agents[0]}'s handler, its thread's CPU time by part")
+    for part, start, end in (
+        ("read the state message", "received", "decoded"),
+        ("κ, learn and act (the compiled call and its checks)", "learn", "learned"),
+        ("encode the answer", "learned", "put"),
+        ("publish it (Zenoh put)", "put", "put-done"),
+        ("the whole handler", "received", "published"),
+    ):
+        print(f"    {part:<55} {middle(spans(marks[agents[0]], start, end, 3)):8.1f} us")
 
 
 if __name__ == "__main__":

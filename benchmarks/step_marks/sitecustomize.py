@@ -1,7 +1,8 @@
 """Marks of a distributed step, for ``benchmarks/step_timing.py``: on the path of a run's
 processes (with ``MOOMDP_STAMPS`` set to a directory), it wraps the env server's and the
-agent nodes' handlers as their modules load and, at exit, saves each process's marks
-(mark, agent, CLOCK_MONOTONIC ns) to ``MOOMDP_STAMPS/<component>-<pid>.npy``."""
+agent nodes' handlers and the bus's publish as their modules load and, at exit, saves
+each process's marks (mark, agent, CLOCK_MONOTONIC ns, the thread's CPU ns) to
+``MOOMDP_STAMPS/<component>-<pid>.npy``."""
 
 import atexit
 import importlib.abc
@@ -13,28 +14,33 @@ import time
 import numpy as np
 
 STAMPS = os.environ["MOOMDP_STAMPS"]
-WRAP = {  # module -> (class, method, when, mark)
+WRAP = {  # module -> (class, method, marks before and after, or None)
     "moomdp.runtime.env_server": [
-        ("EnvServer", "_publish_tick", "after", "state"),
-        ("EnvServer", "_on_action", "before", "answer"),
+        ("EnvServer", "_publish_tick", None, "state"),
+        ("EnvServer", "_on_action", "answer", None),
     ],
     "moomdp.runtime.agent_node": [
-        ("AgentNode", "_on_state", "before", "received"),
-        ("AgentNode", "_on_state", "after", "published"),
+        ("AgentNode", "_on_state", "received", "published"),
+        ("AgentNode", "_parts", "decoded", None),
+        ("AgentNode", "_learn", "learn", "learned"),
     ],
+    "moomdp.runtime.zenoh_bus": [("ZenohBus", "publish", "put", "put-done")],
 }
 marks = []
+ident = [""]
 
 
-def wrap(cls, name, when, mark):
+def wrap(cls, name, before, after):
     inner = getattr(cls, name)
 
-    def wrapper(self, *args):
-        if when == "before":
-            marks.append((mark, getattr(self, "ident", ""), args[0] if args else "", time.monotonic_ns()))
-        result = inner(self, *args)
-        if when == "after":
-            marks.append((mark, getattr(self, "ident", ""), "", time.monotonic_ns()))
+    def wrapper(self, *args, **kw):
+        ident[0] = getattr(self, "ident", "") or ident[0]
+        if before:
+            key = args[0] if name == "_on_action" else ""  # the answer's key names its agent
+            marks.append((before, key.rsplit("/", 1)[-1], time.monotonic_ns(), time.thread_time_ns()))
+        result = inner(self, *args, **kw)
+        if after:
+            marks.append((after, "", time.monotonic_ns(), time.thread_time_ns()))
         return result
 
     setattr(cls, name, wrapper)
@@ -49,8 +55,8 @@ class Wrapping(importlib.abc.MetaPathFinder):
 
         def patched(module):
             exec_module(module)
-            for cls, name, when, mark in WRAP[fullname]:
-                wrap(getattr(module, cls), name, when, mark)
+            for cls, name, before, after in WRAP[fullname]:
+                wrap(getattr(module, cls), name, before, after)
 
         spec.loader.exec_module = patched
         return spec
@@ -61,7 +67,5 @@ sys.meta_path.insert(0, Wrapping())
 
 @atexit.register
 def dump():
-    if marks:
-        ident = marks[0][1] or "unknown"
-        rows = [(m, key.rsplit("/", 1)[-1] if key else who, t) for m, who, key, t in marks]
-        np.save(os.path.join(STAMPS, f"{ident}-{os.getpid()}.npy"), np.array(rows, dtype=object))
+    if marks and ident[0]:
+        np.save(os.path.join(STAMPS, f"{ident[0]}-{os.getpid()}.npy"), np.array(marks, dtype=object))
