@@ -52,10 +52,18 @@ def test_an_episode_longer_than_a_call_goes_on_where_the_call_stopped():
     assert fused.rows == run_loopback(config).rows
 
 
+def test_a_trial_stops_at_its_time_limit_and_says_so(caplog):
+    """Past its time limit a trial starts no other episode: the first one is its last."""
+    fused = FusedRun(RunConfig(trials=2, episodes=50, eval_every=10, time_limit=1e-9)).run()
+    assert fused.episodes_done == 2 and fused.rows == [] and not fused.evaluations.open
+    stopped = [r.getMessage() for r in caplog.records if "time limit" in r.getMessage()]
+    assert stopped == [f"trial {t} stopped at its time limit after episode 0" for t in (0, 1)]
+
+
 @pytest.mark.parametrize(
     ("config", "reason"),
     [
-        (RunConfig(algorithm="examples.hysteretic:Hysteretic"), "runs the built-in learners, not examples"),
+        (RunConfig(algorithm="examples.hysteretic:HystereticQ"), "runs the built-in learners, not examples"),
         (RunConfig(domain="climbing"), "domain climbing has no compiled transition"),
         (RunConfig(checkpoint_every=10), "takes no checkpoints"),
     ],

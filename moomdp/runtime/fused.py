@@ -39,6 +39,7 @@ from numba import literal_unroll
 
 from moomdp.core.compiled import kernel, source_digest
 from moomdp.core.config import RunConfig
+from moomdp.core.domain import CodedDynamics
 from moomdp.core.evaluation_starts import EvaluationStarts
 from moomdp.core.results import Evaluations, Row, run_summary
 from moomdp.core.schedule import trial_schedule
@@ -51,16 +52,17 @@ TICKS_PER_CALL = 1024
 rows (a tick adds at most one per agent) before each call."""
 
 
-def unsupported(config: RunConfig) -> str:
-    """Why the fused engine cannot run ``config`` ("" if it can)."""
+def unsupported(config: RunConfig, dynamics: CodedDynamics | None) -> str:
+    """Why the fused engine cannot run ``config``, whose domain's compiled transition is
+    ``dynamics`` ("" if it can)."""
     if config.hosted_learners:
         return (
             f"the fused engine runs the built-in learners, not {config.hosted_learners[0]}: run a learner of "
             "your own with --loopback or over Zenoh"
         )
-    domain = config.domain_model
-    if domain.coded(domain.codec()) is None:
-        return f"domain {domain.name} has no compiled transition (Domain.coded), which the fused engine runs"
+    if dynamics is None:
+        name = config.domain_model.name
+        return f"domain {name} has no compiled transition (Domain.coded), which the fused engine runs"
     if config.checkpoint_every:
         return "the fused engine takes no checkpoints: it has no components to recover"
     return ""
@@ -75,16 +77,16 @@ class FusedRun:
     """
 
     def __init__(self, config: RunConfig) -> None:
-        why = unsupported(config)
-        if why:
-            raise RunError(why)
-        self.config, self.progress = config, None
-        self.log = logging.getLogger("moomdp.fused")
         domain = config.domain_model
         starts = EvaluationStarts(domain, config.seed, config.eval_starts) if config.eval_starts else None
         self.envs = envs = Environments(
             domain, config.gamma, config.seed, config.first_trial, config.slots, config.trials, starts
         )
+        why = unsupported(config, envs.dynamics)
+        if why:
+            raise RunError(why)
+        self.config, self.progress = config, None
+        self.log = logging.getLogger("moomdp.fused")
         self.schedule = trial_schedule(config)
         self.agents = [
             [LearningAgent(config, a, algorithm) for a in config.agent_ids] for algorithm in config.algorithms
@@ -144,14 +146,13 @@ class FusedRun:
             while not self._ticks(slot, agents):
                 pass
             steps = int(envs.step[slot])
-            entries = sum(int(sizes[0]) for _, sizes in self.answers) / len(self.answers)
             self.env_steps += steps
             self.trial_steps[trial] += steps
             self.episodes_done += 1
-            if e.evaluation:
-                self.evaluations.add(
-                    trial, e, steps, float(envs.ret[slot]), float(envs.discounted[slot]), entries
-                )
+            if e.evaluation:  # with the agents' table sizes, averaged as the env server does
+                entries = sum(int(sizes[0]) for _, sizes in self.answers) / len(self.answers)
+                ret, discounted = float(envs.ret[slot]), float(envs.discounted[slot])
+                self.evaluations.add(trial, e, steps, ret, discounted, entries)
             if self.progress is not None:
                 self.progress.update(1)
             if config.time_limit and time.monotonic() - started > config.time_limit:
@@ -221,21 +222,9 @@ def _ticks_keyed_by(identity: str) -> Callable:
         :func:`compiled_ticks`)."""
         identity  # noqa: B018 - a value of the closure, so a part of the disk cache's key
         (
-            first,
-            gamma,
-            episode,
-            step,
-            evaluation,
-            done,
-            reward,
-            cap,
-            ret,
-            discounted,
-            mt,
-            pos,
-            last_joint,
+            first, gamma, episode, step, evaluation, done, reward, cap, ret, discounted, mt, pos, last_joint,
             joint_out,
-        ) = env
+        ) = env  # fmt: skip
         u4, u1, out_reward, codes, joint_in, entries = message
         slots, moves, replies, joint, ended, step_reward, step_terminal = tick
         slots[0] = slot
@@ -246,8 +235,9 @@ def _ticks_keyed_by(identity: str) -> Callable:
                 for o in range(objects.shape[1]):
                     codes[0, column] = objects[slot, o]
                     column += 1
-            for k in range(joint_in.shape[1]):
-                joint_in[0, k] = last_joint[slot, k]
+            if joint_out:  # u_{k-1}, which only a learner over joint actions reads
+                for k in range(joint_in.shape[1]):
+                    joint_in[0, k] = last_joint[slot, k]
             for a in range(len(learners)):
                 (
                     mine, seen, own_first, track, own_mt, own_pos, table, settings, views, layout, sight,
@@ -288,6 +278,4 @@ def compiled_ticks(step_kernel: Callable) -> Callable:
     )
     proto = _ticks_keyed_by(identity)
     scope = {**proto.__globals__, "step_kernel": step_kernel}
-    fn = types.FunctionType(proto.__code__, scope, proto.__name__, None, proto.__closure__)
-    fn.__qualname__ = proto.__qualname__
-    return kernel(fn)
+    return kernel(types.FunctionType(proto.__code__, scope, proto.__name__, None, proto.__closure__))
