@@ -96,7 +96,8 @@ def test_no_orchestrator(router):
 
 
 def test_missing_component_is_named(router, tmp_path):
-    common = ["--run-id", "r", "--connect", router, "--timeout", "3"]
+    # long enough for the others to start and join on a loaded machine: only miner-1 is missing
+    common = ["--run-id", "r", "--connect", router, "--timeout", "10"]
     orch = spawn("orchestrator", *common, "--trials", "1", "--out", str(tmp_path))
     others = [
         spawn("env-server", *common),

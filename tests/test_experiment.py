@@ -118,7 +118,7 @@ def test_experiment_runs_resumes_and_reports(tmp_path):
     (stale / "config.json").write_text(json.dumps(RunConfig(trials=3).to_dict()))
     (stale / "usage.json").write_text(json.dumps({"wall_seconds": 1e6, "peak_rss_mib": 1e6}))
     fused = [arg.replace("--loopback", "--fused") for arg in ARGS]  # the same chunks, the same rows
-    again = moomdp("experiment", *fused, "--out", str(tmp_path))
+    again = moomdp("experiment", *fused, "--out", str(tmp_path), timeout=600)  # compiles each fused loop
     assert again.returncode == 0, again.stderr
     lines = (tmp_path / "summary.md").read_text().splitlines()
     cost = [line for line in lines if line.startswith("| dooq |")]
