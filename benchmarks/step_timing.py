@@ -90,8 +90,8 @@ def main() -> None:
         print(f"    {part:<55} {middle(values):8.1f} us")
     print(f"  {agents[0]}'s handler, its thread's CPU time by part")
     for part, start, end in (
-        ("read the state message", "received", "decoded"),
-        ("κ, learn and act (the compiled call and its checks)", "learn", "learned"),
+        ("up to the compiled call", "received", "learn"),
+        ("read, κ, learn and act (the compiled call)", "learn", "learned"),
         ("encode the answer", "learned", "put"),
         ("publish it (Zenoh put)", "put", "put-done"),
         ("the whole handler", "received", "published"),

@@ -19,11 +19,8 @@ WRAP = {  # module -> (class, method, marks before and after, or None)
         ("EnvServer", "_publish_tick", None, "state"),
         ("EnvServer", "_on_action", "answer", None),
     ],
-    "moomdp.runtime.agent_node": [
-        ("AgentNode", "_on_state", "received", "published"),
-        ("AgentNode", "_parts", "decoded", None),
-        ("AgentNode", "_learn", "learn", "learned"),
-    ],
+    "moomdp.runtime.agent_node": [("AgentNode", "_on_state", "received", "published")],
+    "moomdp.learners.agent": [("LearningAgent", "observe_message", "learn", "learned")],
     "moomdp.runtime.zenoh_bus": [("ZenohBus", "publish", "put", "put-done")],
 }
 marks = []

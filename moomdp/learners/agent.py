@@ -30,6 +30,7 @@ from moomdp.core.config import RunConfig
 from moomdp.core.domain import RANK_SHIFT, SIGHT_SEEN, UNSEEN_RANK
 from moomdp.core.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
 from moomdp.core.seeding import generator, numpy_generator
+from moomdp.core.state_message import TICK, UNREAD, StateSchema, entries, read
 from moomdp.learners import dooq, listed, qlearning, targeted
 from moomdp.learners.learner import Learner, LearnerError, Observation, Setting
 from moomdp.learners.qtable import EMPTY, TABLE, QTable, add, find
@@ -148,6 +149,9 @@ _TRACK, _RELEASED, _LIMITS, _VIEWS = array("i8", 2), array("b1"), array("i8"), a
 _LAYOUT, _SIGHT, _ACTS_ON, _AVAILABLE = array("i8", 3), array("i4", 4), array("u1", 2), array("u1", 3)
 _GENERATORS = (array("u4", 2), array("i8"))  # mt19937.streams
 _ANSWERS = (array("u1"), array("u4"))  # the actions and table sizes a tick answers with
+_PAYLOAD, _SCHEMA = array("u1", readonly=True), (array("u1"), array("i8"), array("i8", 2))  # StateSchema's
+STALE = -2
+"""What :func:`observe_message` returns for a message whose tick is not after the last one."""
 
 
 def objects(codec: StateCodec, arrays: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -229,9 +233,9 @@ class TrialAgent:
         self.ticks += 1
         known = (self.first, self.ticks, self.released, self.track, self.limits)
         fault = check_entries(tuple(entries), mine, *known)  # a tuple: see LearningAgent.values
-        return self._fault(fault, entries)
+        return self.fault(fault, entries)
 
-    def _fault(self, fault: int, entries: Entries) -> str:
+    def fault(self, fault: int, entries: Entries) -> str:
         """What a kernel's fault code says, naming the class of a bad object."""
         if fault % N_FAULTS != BAD_OBJECTS:
             return FAULTS[fault % N_FAULTS]
@@ -378,7 +382,30 @@ class LearningAgent(TrialAgent):
             self.track, self.mt, self.pos, self.table.arrays(), self.limits, self.values, self.views,
             self.layout, self.sight, self.acts_on, self.available, actions, sizes,
         )  # fmt: skip
-        return self._fault(fault, entries)
+        return self.fault(fault, entries)
+
+    def observe_message(
+        self, schema: StateSchema, payload: bytes, last_tick: int, tick: np.ndarray, actions: np.ndarray,
+        sizes: np.ndarray,
+    ) -> int:  # fmt: skip
+        """:meth:`observe` of the entries of state message ``payload``, one per trial of
+        this agent, read in the same compiled call (:mod:`moomdp.core.state_message`);
+        ``tick[0]`` gets the message's tick.
+
+        Returns:
+            UNREAD, with nothing changed, for a message to read in Python (also one of
+            another number of entries than ``len(actions)``); STALE, with nothing changed
+            but ``tick``, for one whose tick is not after ``last_tick``; else 0 or the
+            fault code of :func:`check_entries` (:meth:`fault` says what it is).
+        """
+        self.table.reserve(len(actions))
+        self.ticks += 1
+        return observe_message(
+            np.frombuffer(payload, np.uint8), schema.names, schema.ends, schema.classes, last_tick, tick,
+            self.first, self.ticks, self.released, self.track, self.mt, self.pos, self.table.arrays(),
+            self.limits, self.values, self.views, self.layout, self.sight, self.acts_on, self.available,
+            actions, sizes,
+        )  # fmt: skip
 
     def value(self, slot: int, key: tuple[int, ...], action: int) -> float:
         """Q(s, a) in one trial (0 if never updated), for inspection."""
@@ -606,6 +633,28 @@ def observe_entries(
             available, actions, sizes,
         )  # fmt: skip
     return fault
+
+
+@kernel(export=(INT, (
+    _PAYLOAD, *_SCHEMA, INT, array("i8"), INT, INT, _RELEASED, _TRACK, *_GENERATORS, TABLE, _LIMITS, SETTINGS,
+    _VIEWS, _LAYOUT, _SIGHT, _ACTS_ON, _AVAILABLE, *_ANSWERS,
+)))  # fmt: skip
+def observe_message(
+    payload, names, ends, classes, last_tick, tick, first, ticks, released, track, mt, pos, table, limits,
+    settings, views, layout, sight, acts_on, available, actions, sizes,
+):  # fmt: skip
+    """See :meth:`LearningAgent.observe_message`: every entry of the message is the agent's."""
+    spans = np.empty((len(ends), 2), np.int64)
+    n = read(payload, names, ends, classes, spans)
+    if n == UNREAD or n != len(actions):
+        return UNREAD
+    tick[0] = spans[TICK, 0]
+    if tick[0] <= last_tick:
+        return STALE
+    return observe_entries(
+        entries(payload, spans, classes, n), np.arange(n), np.zeros((0, 0), np.uint8), first, ticks, released,
+        track, mt, pos, table, limits, settings, views, layout, sight, acts_on, available, actions, sizes,
+    )  # fmt: skip
 
 
 @kernel(export=(VOID, (

@@ -21,6 +21,7 @@ from moomdp.core.codec import StateCodec
 from moomdp.core.config import RunConfig
 from moomdp.core.protocol import (
     ACTION_COLUMNS,
+    MAX_PAYLOAD,
     STATE_COLUMNS,
     ProtocolError,
     columns,
@@ -28,8 +29,9 @@ from moomdp.core.protocol import (
     encode,
     field,
 )
+from moomdp.core.state_message import UNREAD, StateSchema
 from moomdp.learners import learner
-from moomdp.learners.agent import Entries, HostedAgent, LearningAgent, TrialAgent, objects
+from moomdp.learners.agent import STALE, Entries, HostedAgent, LearningAgent, TrialAgent, objects
 from moomdp.runtime.bus import Bus
 from moomdp.runtime.component import Participant, RunError
 
@@ -153,6 +155,16 @@ class AgentNode(Participant):
         # per-tick buffers, kept while the number of entries stays the same
         self.every = np.arange(0)
         self.answers: tuple[np.ndarray, np.ndarray] | None = None
+        self.direct = self._direct(config)
+        self.schema = StateSchema(config.run_id, self.codec)
+        self.read_tick = np.zeros(1, np.int64)  # where the compiled reader puts a message's tick
+
+    def _direct(self, config: RunConfig) -> LearningAgent | None:
+        """The agent whose ticks are one compiled call that reads the state message too
+        (:meth:`LearningAgent.observe_message`): the node's only agent, if it is a
+        built-in learner that takes no joint actions; else None."""
+        (agent,) = self.agents if len(self.agents) == 1 else (None,)
+        return agent if isinstance(agent, LearningAgent) and not agent.observes_joint else None
 
     def _agent(self, config: RunConfig, algorithm: str) -> TrialAgent:
         """This agent's learners of ``algorithm``."""
@@ -200,16 +212,14 @@ class AgentNode(Participant):
         if self.config is None:
             self.rejections.add(key, "state before the configuration")
             return
+        if self.direct is not None and self.answers is not None and self._tick_directly(key, payload):
+            return
         try:
             msg = StateReader.message(payload, self.keys.run_id)
             tick = field(msg, "tick", int)
-            if tick == self.last_tick and self.last_reply:
-                # the env server sent it again: our answer is what it lacks, or another's is
-                self.log.warning("the state of tick %d came again; answering it again", tick)
-                self.bus.publish(self.action_key, self.last_reply)
-                return
             if tick <= self.last_tick:
-                raise ProtocolError("stale tick")
+                self._old(key, tick)
+                return
             entries = StateReader.entries(payload, msg, self.codec)
             parts = self._parts(entries.trials)
             joint = [self._joint(msg, len(mine)) if agent.observes_joint else None for agent, mine in parts]
@@ -224,6 +234,44 @@ class AgentNode(Participant):
         if fault:
             self.rejections.add(key, fault)
             return
+        self._answer(tick, actions, sizes)
+
+    def _tick_directly(self, key: str, payload: bytes) -> bool:
+        """Read, learn from and answer the state message ``payload`` in one compiled call
+        (:mod:`moomdp.core.state_message`), or return False with nothing changed for a
+        message that the Python reader must read: the two give each message the same
+        outcome, but each of the Python one's ten-odd calls costs several times its hot
+        cost in an agent's own process."""
+        if len(payload) > MAX_PAYLOAD:
+            return False
+        agent, (actions, sizes) = self.direct, self.answers
+        rows = [agent.capacity]
+        start = time.monotonic()
+        status = agent.observe_message(self.schema, payload, self.last_tick, self.read_tick, actions, sizes)
+        if status == UNREAD:
+            return False
+        tick = int(self.read_tick[0])
+        if status == STALE:
+            self._old(key, tick)
+            return True
+        self._report_growth(tick, rows, start)
+        if status:
+            entries = StateReader.entries(payload, StateReader.message(payload, self.keys.run_id), self.codec)
+            self.rejections.add(key, agent.fault(status, entries))
+        else:
+            self._answer(tick, actions, sizes)
+        return True
+
+    def _old(self, key: str, tick: int) -> None:
+        """A state message of a tick not after the last one answered."""
+        if tick == self.last_tick and self.last_reply:
+            # the env server sent it again: our answer is what it lacks, or another's is
+            self.log.warning("the state of tick %d came again; answering it again", tick)
+            self.bus.publish(self.action_key, self.last_reply)
+        else:
+            self.rejections.add(key, "stale tick")
+
+    def _answer(self, tick: int, actions: np.ndarray, sizes: np.ndarray) -> None:
         self.last_tick = tick
         self.last_reply = encode(
             "action", self.keys.run_id, agent=self.ident, tick=tick, actions=actions.tobytes(),

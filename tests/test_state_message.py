@@ -1,0 +1,120 @@
+"""The compiled reader of state messages gives each message the Python reader's outcome:
+the same entries where it reads one, and where it does not, nothing read at all."""
+
+import msgpack
+import numpy as np
+import pytest
+
+from moomdp.app.launch import run_loopback
+from moomdp.core import state_message
+from moomdp.core.config import RunConfig
+from moomdp.core.protocol import STATE_COLUMNS, ProtocolError, column_bytes, encode, field
+from moomdp.core.state_message import TICK, UNREAD, StateSchema
+from moomdp.runtime.agent_node import StateReader
+
+RUN = "r1"
+DOMAINS = {  # one of one-byte codes, one of two-byte codes (400 miner positions), another domain
+    "goldmine": RunConfig(),
+    "goldmine 20x20": RunConfig(domain_args={"grid": 20}),
+    "predator-prey": RunConfig(domain="predator-prey"),
+}
+
+
+def message(codec, n: int, rng: np.random.Generator, tick: int = 7, **fields) -> bytes:
+    """A state message of ``n`` random valid entries, as the env server writes one."""
+    codes = {name: rng.integers(0, len(codec.values[name]), (n, k)) for name, k in codec.counts.items()}
+    columns = column_bytes(
+        STATE_COLUMNS, trial=rng.integers(0, 9, n), episode=rng.integers(0, 2**32, n),
+        step=rng.integers(0, 2**32, n), evaluation=rng.integers(0, 2, n), reward=rng.random(n) * 100,
+        done=rng.integers(0, 3, n),
+    )  # fmt: skip
+    return encode("state", RUN, tick=tick, objects=codec.pack(codes), **columns, **fields)
+
+
+def python_read(payload: bytes, codec) -> tuple[int, tuple] | str:
+    """(tick, entries) as an agent node reads them in Python, or its reason to reject."""
+    StateReader.last = StateReader.last_entries = None
+    try:
+        msg = StateReader.message(payload, RUN)
+        return field(msg, "tick", int), tuple(StateReader.entries(payload, msg, codec))
+    except ProtocolError as exc:
+        return exc.reason
+
+
+def compiled_read(payload: bytes, schema: StateSchema) -> tuple[int, tuple] | None:
+    """(tick, entries) as the compiled reader reads them, or None where it does not."""
+    p = np.frombuffer(payload, np.uint8)
+    spans = np.empty((len(schema.ends), 2), np.int64)
+    n = state_message.read(p, schema.names, schema.ends, schema.classes, spans)
+    return None if n == UNREAD else (int(spans[TICK, 0]), state_message.entries(p, spans, schema.classes, n))
+
+
+def same(a: tuple[int, tuple], b: tuple[int, tuple]) -> bool:
+    arrays = zip(a[1], b[1], strict=True)
+    return a[0] == b[0] and all(x.dtype == y.dtype and np.array_equal(x, y) for x, y in arrays)
+
+
+@pytest.mark.parametrize("domain", DOMAINS)
+def test_every_message_the_env_server_writes_is_read_as_in_python(domain):
+    codec = DOMAINS[domain].domain_model.codec()
+    schema, rng = StateSchema(RUN, codec), np.random.default_rng(1)
+    for n in (0, 1, 2, 70):
+        for tick in (1, 200, 70_000, 2**40):
+            payload = message(codec, n, rng, tick)
+            got = compiled_read(payload, schema)
+            assert got is not None and same(got, python_read(payload, codec))
+
+
+def test_key_order_is_free_but_unknown_repeated_or_mistyped_fields_are_left_to_python():
+    codec = DOMAINS["goldmine"].domain_model.codec()
+    schema, rng = StateSchema(RUN, codec), np.random.default_rng(2)
+    valid = msgpack.unpackb(message(codec, 3, rng))
+    reordered = msgpack.packb(dict(reversed(valid.items())))
+    assert same(compiled_read(reordered, schema), python_read(reordered, codec))
+    others = {
+        "an extra key": {**valid, "note": "x"},
+        "another schema version": {**valid, "v": 4},
+        "another kind": {**valid, "kind": "stat"},
+        "another run": {**valid, "run": "r2"},
+        "a negative tick": {**valid, "tick": -3},
+        "a float tick": {**valid, "tick": 3.0},
+        "a column as str": {**valid, "step": "abc"},
+        "columns of two lengths": {**valid, "reward": valid["reward"][:8]},
+        "a class missing": {**valid, "objects": {"miner": valid["objects"]["miner"]}},
+        "an extra class": {**valid, "objects": {**valid["objects"], "rock": b"\0"}},
+        "objects of another count": {**valid, "objects": {**valid["objects"], "gold": b"\0" * 4}},
+    }
+    for what, fields in others.items():
+        payload = msgpack.packb(fields)
+        assert compiled_read(payload, schema) is None, what
+    whole = msgpack.packb(valid)
+    assert compiled_read(whole + b"\0", schema) is None  # a second object after the map
+    repeated = b"\x8c" + whole[1:] + msgpack.packb("tick") + msgpack.packb(8)  # tick twice
+    assert compiled_read(repeated, schema) is None
+
+
+def test_forged_bytes_are_read_only_as_python_reads_them():
+    codec = DOMAINS["goldmine"].domain_model.codec()
+    schema, rng = StateSchema(RUN, codec), np.random.default_rng(3)
+    payload = message(codec, 2, rng)
+    for end in range(len(payload)):  # every truncation
+        assert compiled_read(payload[:end], schema) is None
+    read = 0
+    for _ in range(3000):  # one to three bytes changed
+        forged = bytearray(payload)
+        for at in rng.integers(0, len(payload), rng.integers(1, 4)):
+            forged[at] = rng.integers(0, 256)
+        got = compiled_read(bytes(forged), schema)
+        if got is not None:
+            assert same(got, python_read(bytes(forged), codec))
+            read += 1
+    assert 0 < read < 3000  # both outcomes were tried
+
+
+def test_an_agent_with_one_built_in_learner_reads_its_ticks_in_the_compiled_call(monkeypatch):
+    python_reads = []
+    message = StateReader.message.__func__
+    monkeypatch.setattr(StateReader, "message", classmethod(lambda *a: python_reads.append(1) or message(*a)))
+    orchestrator = run_loopback(RunConfig(trials=1, episodes=3, eval_every=50, seed=1))
+    assert orchestrator.summary()["env_steps"] > 100
+    assert len(python_reads) == 3  # each agent's first tick, which sizes its answer's buffers
