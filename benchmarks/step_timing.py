@@ -22,6 +22,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from bench import round_trip_floor
 
 from moomdp.app.launch import run_processes
 from moomdp.core.config import RunConfig
@@ -49,7 +50,9 @@ def spans(marks: list[tuple], start: str, end: str, clock: int) -> list[int]:
 
 
 def middle(values: list[int]) -> float:
-    """The median of the middle 60%, in us."""
+    """The median of the middle 60%, in us (nan for none: a mark the components do not have)."""
+    if not values:
+        return float("nan")
     return statistics.median(values[int(len(values) * 0.2) : int(len(values) * 0.8)]) / 1e3
 
 
@@ -59,6 +62,7 @@ def main() -> None:
     p.add_argument("--spin-ms", default="2")
     args = p.parse_args()
     config = RunConfig(trials=1, episodes=args.episodes, eval_every=50, seed=1)
+    fan_out = round_trip_floor(2000, echoes=3)[0] * 1e6
     with tempfile.TemporaryDirectory() as stamps:
         os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, (str(MARKS), os.environ.get("PYTHONPATH"))))
         os.environ["MOOMDP_STAMPS"] = stamps
@@ -88,6 +92,18 @@ def main() -> None:
     print("  wall time")
     for part, values in walls.items():
         print(f"    {part:<55} {middle(values):8.1f} us")
+    steps = np.array(walls["whole step (state to next state)"]) / 1e3
+    slow = steps > 4 * np.median(steps)
+    share, typical = steps[slow].sum() / steps.sum(), np.median(steps[slow])
+    print(
+        f"  the mean step {steps.mean():.1f} us; {slow.sum():,} steps over 4x the median take"
+        f" {share:.0%} of the time (median of those: {typical:,.0f} us)"
+    )
+    print(
+        f"  the bare fan-out to three processes and back, just before: {fan_out:.1f} us; the step's median"
+        f" {middle(walls['whole step (state to next state)']) / fan_out:.2f} x that, its mean"
+        f" {steps.mean() / fan_out:.2f} x"
+    )
     print(f"  {agents[0]}'s handler, its thread's CPU time by part")
     for part, start, end in (
         ("up to the compiled call", "received", "learn"),

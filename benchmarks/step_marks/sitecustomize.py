@@ -53,7 +53,8 @@ class Wrapping(importlib.abc.MetaPathFinder):
         def patched(module):
             exec_module(module)
             for cls, name, before, after in WRAP[fullname]:
-                wrap(getattr(module, cls), name, before, after)
+                if hasattr(getattr(module, cls), name):  # another version's components may lack it
+                    wrap(getattr(module, cls), name, before, after)
 
         spec.loader.exec_module = patched
         return spec
