@@ -1,5 +1,6 @@
-"""The compiled reader of state messages gives each message the Python reader's outcome:
-the same entries where it reads one, and where it does not, nothing read at all."""
+"""The compiled writer of state messages writes protocol.encode's bytes, and the compiled
+reader gives each message the Python reader's outcome: the same entries where it reads
+one, and where it does not, nothing read at all."""
 
 import msgpack
 import numpy as np
@@ -52,6 +53,35 @@ def compiled_read(payload: bytes, schema: StateSchema) -> tuple[int, tuple] | No
 def same(a: tuple[int, tuple], b: tuple[int, tuple]) -> bool:
     arrays = zip(a[1], b[1], strict=True)
     return a[0] == b[0] and all(x.dtype == y.dtype and np.array_equal(x, y) for x, y in arrays)
+
+
+@pytest.mark.parametrize("domain", DOMAINS)
+def test_the_writer_writes_what_encode_does(domain):
+    codec = DOMAINS[domain].domain_model.codec()
+    schema, rng, slots = StateSchema(RUN, codec), np.random.default_rng(4), 300
+    codes = {name: rng.integers(0, len(codec.values[name]), (slots, k)) for name, k in codec.counts.items()}
+    codes = {name: c.astype(codec.dtype[name]) for name, c in codes.items()}
+    episode, step = rng.integers(0, 2**32, (2, slots))
+    evaluation, done = rng.integers(0, 2, slots) == 1, rng.integers(0, 3, slots)
+    reward = rng.random(slots) * 100
+    by_class = tuple(c.view(np.uint8) for c in codes.values())
+    for n in (0, 1, 70, 300):  # 300 entries: columns past 255 bytes, a longer bin head
+        for tick in (1, 127, 128, 255, 256, 65_535, 65_536, 2**32 - 1, 2**32):  # each width of an int
+            for with_joint in (False, True):
+                at = rng.permutation(slots)[:n]
+                joint = rng.integers(0, 5, 3 * n).astype(np.uint8)
+                out = np.zeros(schema.size(n, sum(c.shape[1] for c in by_class), len(joint)), np.uint8)
+                trials = (at, 5, episode, step, evaluation, done, reward, by_class)
+                pieces = (schema.pieces, schema.piece_ends, tick)
+                length = state_message.write(*pieces, *trials, joint, with_joint, out)
+                fields = column_bytes(
+                    STATE_COLUMNS, trial=at + 5, episode=episode[at], step=step[at],
+                    evaluation=evaluation[at], reward=reward[at], done=done[at],
+                )  # fmt: skip
+                if with_joint:
+                    fields["joint"] = joint.tobytes()
+                objects = {name: c[at].tobytes() for name, c in codes.items()}
+                assert out[:length].tobytes() == encode("state", RUN, tick=tick, objects=objects, **fields)
 
 
 @pytest.mark.parametrize("domain", DOMAINS)

@@ -1,23 +1,25 @@
-"""A state message read in compiled code, for an agent's tick in one call.
+"""A state message read and written in compiled code, for a tick in one call.
 
 The Python reader (:func:`moomdp.core.protocol.decode`, then one array per column and
-class) costs about ten msgpack and numpy calls a tick, and in an agent's own process,
-whose caches the other processes of a step have just run through, each costs several
-times what it does in a loop. An agent node with one built-in learner reads the message
-inside its compiled call instead (:func:`moomdp.learners.agent.observe_message`):
-:func:`read` finds each field's bytes in the payload and :func:`entries` copies the
-columns and objects out as the kernels take them.
+class) costs about ten msgpack and numpy calls a tick, the writer as many, and in a
+component's own process, whose caches the other processes of a step have just run
+through, each costs several times what it does in a loop. So an agent node with one
+built-in learner reads the message inside its compiled call
+(:func:`moomdp.learners.agent.observe_message`): :func:`read` finds each field's bytes
+in the payload and :func:`entries` copies the columns and objects out as the kernels
+take them; and the env server writes it in one call, :func:`write`.
 
-It reads the messages as the env server writes them: one msgpack map holding each key
-of the schema once and no other, integers unsigned, byte strings as ``bin``, nothing
-after the map. On anything else it returns :data:`UNREAD` and the caller reads the
-message in Python, which takes every valid message and names the fault of an invalid
-one; so both readers give every message the same outcome, and the Python one stays
-the reference.
+:func:`write` writes the very bytes of :func:`moomdp.core.protocol.encode`. :func:`read`
+reads the messages as the env server writes them: one msgpack map holding each key of
+the schema once and no other, integers unsigned, byte strings as ``bin``, nothing after
+the map. On anything else it returns :data:`UNREAD` and the caller reads the message in
+Python, which takes every valid message and names the fault of an invalid one; so both
+readers give every message the same outcome, and the Python one stays the reference.
 """
 
 from __future__ import annotations
 
+import msgpack
 import numpy as np
 
 from moomdp.core.codec import StateCodec
@@ -32,6 +34,10 @@ STATE, RUN_ID = COLUMN + len(STATE_COLUMNS), COLUMN + len(STATE_COLUMNS) + 1  # 
 CLASSES = RUN_ID + 1  # the first class name
 KEYS = ("v", "kind", "run", "tick", "objects", *STATE_COLUMNS)
 ITEMSIZE = np.array([dtype.itemsize for dtype in STATE_COLUMNS.values()], np.int64)
+# the pieces :func:`write` copies: the map's head up to the tick's key (without and with a
+# joint field), the objects' key and map head, the joint field's key, then each class
+# name, then each column's key
+HEAD, HEAD_WITH_JOINT, OBJECTS_HEAD, JOINT_KEY, CLASS_KEYS = range(5)
 
 
 class StateSchema:
@@ -44,12 +50,33 @@ class StateSchema:
     """
 
     def __init__(self, run_id: str, codec: StateCodec) -> None:
-        encoded = [word.encode() for word in (*KEYS, "state", run_id, *codec.counts)]
-        self.names = np.frombuffer(b"".join(encoded), np.uint8)
-        self.ends = np.cumsum([len(e) for e in encoded]).astype(np.int64)
+        self.names, self.ends = _concatenated([w.encode() for w in (*KEYS, "state", run_id, *codec.counts)])
         self.classes = np.array(
             [(count, codec.dtype[name].itemsize) for name, count in codec.counts.items()], np.int64
         ).reshape(-1, 2)
+        packer = msgpack.Packer()
+        fixed = b"".join(
+            packer.pack(w) for w in ("v", SCHEMA_VERSION, "kind", "state", "run", run_id, "tick")
+        )
+        self.pieces, self.piece_ends = _concatenated([
+            packer.pack_map_header(len(KEYS)) + fixed,
+            packer.pack_map_header(len(KEYS) + 1) + fixed,
+            packer.pack("objects") + packer.pack_map_header(len(codec.counts)),
+            packer.pack("joint"),
+            *map(packer.pack, codec.counts),
+            *map(packer.pack, STATE_COLUMNS),
+        ])  # fmt: skip
+
+    def size(self, entries: int, object_bytes: int, joint_bytes: int) -> int:
+        """The most bytes a message of ``entries`` entries takes, whose objects take
+        ``object_bytes`` an entry, with a joint field of at most ``joint_bytes``."""
+        heads = 9 + 5 * (len(self.classes) + len(ITEMSIZE) + 1)  # the tick, the bin heads
+        return len(self.pieces) + heads + entries * (int(ITEMSIZE.sum()) + object_bytes) + joint_bytes
+
+
+def _concatenated(words: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
+    """``words`` one after the other, and where each ends."""
+    return np.frombuffer(b"".join(words), np.uint8), np.cumsum([len(w) for w in words]).astype(np.int64)
 
 
 @kernel(inline=True)
@@ -203,3 +230,98 @@ def entries(p, spans, classes, n):
         _column(p, spans[COLUMN + 5], np.uint8, n),
         objects,
     )
+
+
+@kernel(inline=True)
+def _copy(out, at, src, start, end):
+    """``src[start:end]`` to ``out[at]`` on; returns where it ends."""
+    for k in range(start, end):
+        out[at + k - start] = src[k]
+    return at + end - start
+
+
+@kernel(inline=True)
+def _piece(out, at, pieces, ends, w):
+    return _copy(out, at, pieces, ends[w - 1] if w else 0, ends[w])
+
+
+@kernel(inline=True)
+def _big_endian(out, at, value, size):
+    for k in range(size):
+        out[at + k] = (value >> (8 * (size - 1 - k))) & 0xFF
+    return at + size
+
+
+@kernel(inline=True)
+def _uint_item(out, at, value):
+    """msgpack's shortest form of unsigned ``value``, as msgpack writes it."""
+    if value <= 0x7F:
+        out[at] = value
+        return at + 1
+    for code, size, top in ((0xCC, 1, 0xFF), (0xCD, 2, 0xFFFF), (0xCE, 4, 0xFFFFFFFF)):
+        if value <= top:
+            out[at] = code
+            return _big_endian(out, at + 1, value, size)
+    out[at] = 0xCF
+    return _big_endian(out, at + 1, value, 8)
+
+
+@kernel(inline=True)
+def _bin_head(out, at, length):
+    for code, size, top in ((0xC4, 1, 0xFF), (0xC5, 2, 0xFFFF)):
+        if length <= top:
+            out[at] = code
+            return _big_endian(out, at + 1, length, size)
+    out[at] = 0xC6
+    return _big_endian(out, at + 1, length, 4)
+
+
+@kernel(inline=True)
+def _bin(out, at, data):
+    """``data``'s bytes as a msgpack bin."""
+    raw = data.view(np.uint8)
+    return _copy(out, _bin_head(out, at, len(raw)), raw, 0, len(raw))
+
+
+@kernel(inline=True)  # into the fused engine's loop and the state message's writer
+def gather(slots, first, episode, step, evaluation, done, reward, out_u4, out_u1, out_reward):  # fmt: skip
+    """A tick's entries as a state message carries them: (trial, episode, step),
+    (evaluation, done) and the reward of each trial in ``slots``."""
+    for i in range(len(slots)):
+        s = slots[i]
+        out_u4[0, i], out_u4[1, i], out_u4[2, i] = s + first, episode[s], step[s]
+        out_u1[0, i], out_u1[1, i] = evaluation[s], done[s]
+        out_reward[i] = reward[s]
+
+
+@kernel
+def write(
+    pieces, ends, tick, slots, first, episode, step, evaluation, done, reward, objects, joint, with_joint, out
+):  # fmt: skip
+    """The state message of tick ``tick`` for the trials ``slots`` into ``out`` (see
+    :class:`StateSchema`; ``objects``: per class its codes' bytes, a row per slot; the
+    joint field ``joint`` if ``with_joint``), byte for byte what
+    :func:`moomdp.core.protocol.encode` writes; returns its length."""
+    n = len(slots)
+    at = _uint_item(out, _piece(out, 0, pieces, ends, HEAD_WITH_JOINT if with_joint else HEAD), tick)
+    at = _piece(out, at, pieces, ends, OBJECTS_HEAD)
+    for c in range(len(objects)):
+        codes = objects[c]
+        width = codes.shape[1]
+        at = _bin_head(out, _piece(out, at, pieces, ends, CLASS_KEYS + c), n * width)
+        for i in range(n):
+            for k in range(width):
+                out[at + k] = codes[slots[i], k]
+            at += width
+    u4, u1, rewards = np.empty((3, n), np.uint32), np.empty((2, n), np.uint8), np.empty(n, np.float64)
+    gather(slots, first, episode, step, evaluation, done, reward, u4, u1, rewards)
+    column = CLASS_KEYS + len(objects)
+    at = _bin(out, _piece(out, at, pieces, ends, column), u4[0])
+    at = _bin(out, _piece(out, at, pieces, ends, column + 1), u4[1])
+    at = _bin(out, _piece(out, at, pieces, ends, column + 2), u4[2])
+    at = _bin(out, _piece(out, at, pieces, ends, column + 3), u1[0])
+    at = _bin(out, _piece(out, at, pieces, ends, column + 4), rewards)
+    at = _bin(out, _piece(out, at, pieces, ends, column + 5), u1[1])
+    if with_joint:
+        at = _bin(out, _piece(out, at, pieces, ends, JOINT_KEY), joint)
+    return at

@@ -30,6 +30,7 @@ from moomdp.core.protocol import (
     int_row,
 )
 from moomdp.core.schedule import trial_schedule
+from moomdp.core.state_message import StateSchema
 from moomdp.runtime.bus import Bus
 from moomdp.runtime.component import Participant, RunError
 from moomdp.runtime.episode import ACTION_FAULTS, Environments, action_fault, joint_actions, move_table
@@ -98,6 +99,7 @@ class EnvServer(Participant):
             domain, config.gamma, config.seed, config.first_trial, config.slots, config.trials, starts
         )
         self.moves = move_table(config.roles, len(domain.agents))
+        self.schema = StateSchema(config.run_id, self.envs.codec)
         # buffers of a tick: the agents' actions, the joint actions, the entries that ended
         self.reply_actions = np.zeros((len(config.roles), config.slots), np.uint8)
         n_agents = len(domain.agents)
@@ -160,10 +162,9 @@ class EnvServer(Participant):
         self.replies = {}
         self.sent_at, self.waited = time.monotonic(), RESEND
         self.deadline = self.sent_at + self.timeout
-        entries, objects = self.envs.entries(slots)
-        if self.publish_joint:  # of the entries of MAQL's trials, in entry order
-            entries["joint"] = self.last_joint[slots[self.observes_joint[slots]]].tobytes()
-        self.state_msg = encode("state", self.keys.run_id, tick=self.tick_no, objects=objects, **entries)
+        # with the joint actions of the entries of MAQL's trials, in entry order
+        joint = self.last_joint[slots[self.observes_joint[slots]]] if self.publish_joint else None
+        self.state_msg = self.envs.state_message(self.schema, self.tick_no, slots, joint)
         self.bus.publish(self.keys.state, self.state_msg)
         if self.sent_at >= self.next_view:  # viewers get a frame's worth, never holding a tick back
             self.next_view = self.sent_at + VIEW_EVERY

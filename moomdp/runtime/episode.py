@@ -16,6 +16,10 @@ from moomdp.core.domain import DOES_NOT_ACT, Domain
 from moomdp.core.evaluation_starts import EvaluationStarts
 from moomdp.core.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
 from moomdp.core.seeding import generator
+from moomdp.core.state_message import StateSchema, write
+
+NO_JOINT_FIELD = np.zeros(0, np.uint8)
+"""The joint actions of a state message without them."""
 
 
 class Environments:
@@ -64,10 +68,9 @@ class Environments:
         self.reward = np.zeros(slots)
         self.ret = np.zeros(slots)
         self.discounted = np.zeros(slots)
-        # a tick's entries as they go on the wire: (trial, episode, step), (evaluation, done)
-        self.out_u4 = np.zeros((3, slots), np.uint32)
-        self.out_u1 = np.zeros((2, slots), np.uint8)
-        self.out_reward = np.zeros(slots)
+        self.object_bytes = tuple(a.view(np.uint8) for a in self.classes)  # as state_message.write takes them
+        self.message = np.zeros(0, np.uint8)  # where a state message is written, made at the first
+        self.joint_bytes = slots * len(domain.agents)  # the most a state message's joint actions take
         # a tick's transitions: each entry's reward and whether it ended in a terminal state
         self.step_reward = np.zeros(slots)
         self.step_terminal = np.zeros(slots, np.bool_)
@@ -139,23 +142,21 @@ class Environments:
             for name, codes in snap["objects"].items():
                 self.objects[name][slot] = codes
 
-    def entries(self, slots: np.ndarray) -> tuple[dict[str, bytes], dict[str, bytes]]:
-        """The state message's columns and objects for the trials ``slots``, in order."""
-        n = len(slots)
-        gather(
-            slots, self.first, self.episode, self.step, self.evaluation, self.done, self.reward,
-            self.out_u4, self.out_u1, self.out_reward,
+    def state_message(
+        self, schema: StateSchema, tick: int, slots: np.ndarray, joint: np.ndarray | None
+    ) -> bytes:
+        """The state message of ``tick`` for the trials ``slots``, in order (with the
+        joint actions ``joint``, (entries, agents), of a run that publishes them)."""
+        if not len(self.message):
+            per_entry = sum(a.shape[1] for a in self.object_bytes)
+            self.message = np.zeros(schema.size(len(self.done), per_entry, self.joint_bytes), np.uint8)
+        joint_field = NO_JOINT_FIELD if joint is None else joint.reshape(-1)
+        length = write(
+            schema.pieces, schema.piece_ends, tick, slots, self.first, self.episode, self.step,
+            self.evaluation, self.done, self.reward, self.object_bytes, joint_field, joint is not None,
+            self.message,
         )  # fmt: skip
-        u4, u1 = self.out_u4[:, :n], self.out_u1[:, :n]
-        columns = {
-            "trial": u4[0].tobytes(),
-            "episode": u4[1].tobytes(),
-            "step": u4[2].tobytes(),
-            "evaluation": u1[0].tobytes(),
-            "reward": self.out_reward[:n].tobytes(),
-            "done": u1[1].tobytes(),
-        }
-        return columns, {name: a.take(slots, axis=0).tobytes() for name, a in self.objects.items()}
+        return self.message[:length].tobytes()
 
     def act(self, slots: np.ndarray, joint: np.ndarray) -> None:
         """Apply joint action ``joint[i]`` (an action per agent, or ``DOES_NOT_ACT``) in
@@ -178,15 +179,6 @@ class Environments:
             slots, rewards, terminal, self.gamma, self.step, self.cap, self.done, self.reward, self.ret,
             self.discounted,
         )  # fmt: skip
-
-
-@kernel(inline=True)  # into the fused engine's loop; the env server calls it from Python
-def gather(slots, first, episode, step, evaluation, done, reward, out_u4, out_u1, out_reward):  # fmt: skip
-    for i in range(len(slots)):
-        s = slots[i]
-        out_u4[0, i], out_u4[1, i], out_u4[2, i] = s + first, episode[s], step[s]
-        out_u1[0, i], out_u1[1, i] = evaluation[s], done[s]
-        out_reward[i] = reward[s]
 
 
 @kernel(inline=True)  # into the fused engine's loop; the env server calls it from Python

@@ -43,9 +43,10 @@ from moomdp.core.domain import CodedDynamics
 from moomdp.core.evaluation_starts import EvaluationStarts
 from moomdp.core.results import Evaluations, Row, run_summary
 from moomdp.core.schedule import trial_schedule
+from moomdp.core.state_message import gather
 from moomdp.learners.agent import CODE, NO_JOINT, Entries, LearningAgent, learn_entries
 from moomdp.runtime.component import RunError
-from moomdp.runtime.episode import Environments, gather, joint_actions, move_table, record
+from moomdp.runtime.episode import Environments, joint_actions, move_table, record
 
 TICKS_PER_CALL = 1024
 """Ticks one compiled call runs at most: the agents' tables hold room for as many new
