@@ -10,7 +10,7 @@ from moomdp.app.launch import run_loopback
 from moomdp.core import state_message
 from moomdp.core.config import RunConfig
 from moomdp.core.protocol import STATE_COLUMNS, ProtocolError, column_bytes, encode, field
-from moomdp.core.state_message import TICK, UNREAD, StateSchema
+from moomdp.core.state_message import TICK, UNREAD, AnswerSchema, StateSchema
 from moomdp.runtime.agent_node import StateReader
 
 RUN = "r1"
@@ -82,6 +82,20 @@ def test_the_writer_writes_what_encode_does(domain):
                     fields["joint"] = joint.tobytes()
                 objects = {name: c[at].tobytes() for name, c in codes.items()}
                 assert out[:length].tobytes() == encode("state", RUN, tick=tick, objects=objects, **fields)
+
+
+def test_the_answer_writer_writes_what_encode_does():
+    answer, rng = AnswerSchema(RUN, "miner-1"), np.random.default_rng(5)
+    for n in (0, 1, 70, 300):
+        for tick in (1, 127, 128, 65_536, 2**32):
+            actions = rng.integers(0, 255, n).astype(np.uint8)
+            sizes = rng.integers(0, 2**32, n).astype(np.uint32)
+            out = np.zeros(answer.size(n), np.uint8)
+            length = state_message.write_answer(answer.pieces, answer.ends, tick, actions, sizes, out)
+            expected = encode(
+                "action", RUN, agent="miner-1", tick=tick, actions=actions.tobytes(), entries=sizes.tobytes()
+            )
+            assert out[:length].tobytes() == expected
 
 
 @pytest.mark.parametrize("domain", DOMAINS)

@@ -7,9 +7,10 @@ through, each costs several times what it does in a loop. So an agent node with 
 built-in learner reads the message inside its compiled call
 (:func:`moomdp.learners.agent.observe_message`): :func:`read` finds each field's bytes
 in the payload and :func:`entries` copies the columns and objects out as the kernels
-take them; and the env server writes it in one call, :func:`write`.
+take them, and :func:`write_answer` writes its answer; the env server writes the state
+message in one call, :func:`write`.
 
-:func:`write` writes the very bytes of :func:`moomdp.core.protocol.encode`. :func:`read`
+Both writers write the very bytes of :func:`moomdp.core.protocol.encode`. :func:`read`
 reads the messages as the env server writes them: one msgpack map holding each key of
 the schema once and no other, integers unsigned, byte strings as ``bin``, nothing after
 the map. On anything else it returns :data:`UNREAD` and the caller reads the message in
@@ -24,7 +25,7 @@ import numpy as np
 
 from moomdp.core.codec import StateCodec
 from moomdp.core.compiled import kernel
-from moomdp.core.protocol import SCHEMA_VERSION, STATE_COLUMNS
+from moomdp.core.protocol import ACTION_COLUMNS, SCHEMA_VERSION, STATE_COLUMNS
 
 UNREAD = -1
 """What :func:`read` returns for a message it leaves to the Python reader."""
@@ -72,6 +73,28 @@ class StateSchema:
         ``object_bytes`` an entry, with a joint field of at most ``joint_bytes``."""
         heads = 9 + 5 * (len(self.classes) + len(ITEMSIZE) + 1)  # the tick, the bin heads
         return len(self.pieces) + heads + entries * (int(ITEMSIZE.sum()) + object_bytes) + joint_bytes
+
+
+class AnswerSchema:
+    """The pieces of agent ``agent``'s action messages in run ``run_id`` that
+    :func:`write_answer` copies: the map's head up to the tick's key, then each column's
+    key."""
+
+    def __init__(self, run_id: str, agent: str) -> None:
+        packer = msgpack.Packer()
+        fixed = ("v", SCHEMA_VERSION, "kind", "action", "run", run_id, "agent", agent)
+        fields = len(fixed) // 2 + 1 + len(ACTION_COLUMNS)  # and the tick
+        head = packer.pack_map_header(fields) + b"".join(map(packer.pack, (*fixed, "tick")))
+        self.pieces, self.ends = _concatenated([head, *map(packer.pack, ACTION_COLUMNS)])
+
+    def size(self, entries: int) -> int:
+        """The most bytes an answer to ``entries`` entries takes."""
+        return (
+            len(self.pieces)
+            + 9
+            + 5 * len(ACTION_COLUMNS)
+            + entries * sum(d.itemsize for d in ACTION_COLUMNS.values())
+        )
 
 
 def _concatenated(words: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
@@ -325,3 +348,13 @@ def write(
     if with_joint:
         at = _bin(out, _piece(out, at, pieces, ends, JOINT_KEY), joint)
     return at
+
+
+@kernel(inline=True)
+def write_answer(pieces, ends, tick, actions, sizes, out):
+    """An agent's action message (see :class:`AnswerSchema`) answering tick ``tick`` with
+    ``actions`` and ``sizes`` into ``out``, byte for byte what
+    :func:`moomdp.core.protocol.encode` writes; returns its length."""
+    at = _uint_item(out, _piece(out, 0, pieces, ends, 0), tick)
+    at = _bin(out, _piece(out, at, pieces, ends, 1), actions)
+    return _bin(out, _piece(out, at, pieces, ends, 2), sizes)

@@ -30,7 +30,7 @@ from moomdp.core.config import RunConfig
 from moomdp.core.domain import RANK_SHIFT, SIGHT_SEEN, UNSEEN_RANK
 from moomdp.core.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
 from moomdp.core.seeding import generator, numpy_generator
-from moomdp.core.state_message import TICK, UNREAD, StateSchema, entries, read
+from moomdp.core.state_message import TICK, UNREAD, AnswerSchema, StateSchema, entries, read, write_answer
 from moomdp.learners import dooq, listed, qlearning, targeted
 from moomdp.learners.learner import Learner, LearnerError, Observation, Setting
 from moomdp.learners.qtable import EMPTY, TABLE, QTable, add, find
@@ -150,6 +150,7 @@ _LAYOUT, _SIGHT, _ACTS_ON, _AVAILABLE = array("i8", 3), array("i4", 4), array("u
 _GENERATORS = (array("u4", 2), array("i8"))  # mt19937.streams
 _ANSWERS = (array("u1"), array("u4"))  # the actions and table sizes a tick answers with
 _PAYLOAD, _SCHEMA = array("u1", readonly=True), (array("u1"), array("i8"), array("i8", 2))  # StateSchema's
+_ANSWER_SCHEMA = (array("u1"), array("i8"))  # AnswerSchema's
 STALE = -2
 """What :func:`observe_message` returns for a message whose tick is not after the last one."""
 
@@ -385,26 +386,27 @@ class LearningAgent(TrialAgent):
         return self.fault(fault, entries)
 
     def observe_message(
-        self, schema: StateSchema, payload: bytes, last_tick: int, tick: np.ndarray, actions: np.ndarray,
-        sizes: np.ndarray,
+        self, schema: StateSchema, answer: AnswerSchema, payload: bytes, last_tick: int, out: np.ndarray,
+        actions: np.ndarray, sizes: np.ndarray, reply: np.ndarray,
     ) -> int:  # fmt: skip
         """:meth:`observe` of the entries of state message ``payload``, one per trial of
-        this agent, read in the same compiled call (:mod:`moomdp.core.state_message`);
-        ``tick[0]`` gets the message's tick.
+        this agent, read in the same compiled call, which also writes the answer's message
+        into ``reply`` (:mod:`moomdp.core.state_message`); ``out`` gets the message's
+        tick and the answer's length.
 
         Returns:
             UNREAD, with nothing changed, for a message to read in Python (also one of
             another number of entries than ``len(actions)``); STALE, with nothing changed
-            but ``tick``, for one whose tick is not after ``last_tick``; else 0 or the
+            but ``out``, for one whose tick is not after ``last_tick``; else 0 or the
             fault code of :func:`check_entries` (:meth:`fault` says what it is).
         """
         self.table.reserve(len(actions))
         self.ticks += 1
         return observe_message(
-            np.frombuffer(payload, np.uint8), schema.names, schema.ends, schema.classes, last_tick, tick,
-            self.first, self.ticks, self.released, self.track, self.mt, self.pos, self.table.arrays(),
-            self.limits, self.values, self.views, self.layout, self.sight, self.acts_on, self.available,
-            actions, sizes,
+            np.frombuffer(payload, np.uint8), schema.names, schema.ends, schema.classes, answer.pieces,
+            answer.ends, last_tick, out, self.first, self.ticks, self.released, self.track, self.mt, self.pos,
+            self.table.arrays(), self.limits, self.values, self.views, self.layout, self.sight, self.acts_on,
+            self.available, actions, sizes, reply,
         )  # fmt: skip
 
     def value(self, slot: int, key: tuple[int, ...], action: int) -> float:
@@ -636,25 +638,28 @@ def observe_entries(
 
 
 @kernel(export=(INT, (
-    _PAYLOAD, *_SCHEMA, INT, array("i8"), INT, INT, _RELEASED, _TRACK, *_GENERATORS, TABLE, _LIMITS, SETTINGS,
-    _VIEWS, _LAYOUT, _SIGHT, _ACTS_ON, _AVAILABLE, *_ANSWERS,
+    _PAYLOAD, *_SCHEMA, *_ANSWER_SCHEMA, INT, array("i8"), INT, INT, _RELEASED, _TRACK, *_GENERATORS, TABLE,
+    _LIMITS, SETTINGS, _VIEWS, _LAYOUT, _SIGHT, _ACTS_ON, _AVAILABLE, *_ANSWERS, array("u1"),
 )))  # fmt: skip
 def observe_message(
-    payload, names, ends, classes, last_tick, tick, first, ticks, released, track, mt, pos, table, limits,
-    settings, views, layout, sight, acts_on, available, actions, sizes,
+    payload, names, ends, classes, answer_pieces, answer_ends, last_tick, out, first, ticks, released, track,
+    mt, pos, table, limits, settings, views, layout, sight, acts_on, available, actions, sizes, reply,
 ):  # fmt: skip
     """See :meth:`LearningAgent.observe_message`: every entry of the message is the agent's."""
     spans = np.empty((len(ends), 2), np.int64)
     n = read(payload, names, ends, classes, spans)
     if n == UNREAD or n != len(actions):
         return UNREAD
-    tick[0] = spans[TICK, 0]
-    if tick[0] <= last_tick:
+    out[0] = spans[TICK, 0]
+    if out[0] <= last_tick:
         return STALE
-    return observe_entries(
+    fault = observe_entries(
         entries(payload, spans, classes, n), np.arange(n), np.zeros((0, 0), np.uint8), first, ticks, released,
         track, mt, pos, table, limits, settings, views, layout, sight, acts_on, available, actions, sizes,
     )  # fmt: skip
+    if fault == 0:
+        out[1] = write_answer(answer_pieces, answer_ends, out[0], actions, sizes, reply)
+    return fault
 
 
 @kernel(export=(VOID, (

@@ -29,7 +29,7 @@ from moomdp.core.protocol import (
     encode,
     field,
 )
-from moomdp.core.state_message import UNREAD, StateSchema
+from moomdp.core.state_message import UNREAD, AnswerSchema, StateSchema
 from moomdp.learners import learner
 from moomdp.learners.agent import STALE, Entries, HostedAgent, LearningAgent, TrialAgent, objects
 from moomdp.runtime.bus import Bus
@@ -157,7 +157,9 @@ class AgentNode(Participant):
         self.answers: tuple[np.ndarray, np.ndarray] | None = None
         self.direct = self._direct(config)
         self.schema = StateSchema(config.run_id, self.codec)
-        self.read_tick = np.zeros(1, np.int64)  # where the compiled reader puts a message's tick
+        self.answer = AnswerSchema(config.run_id, self.ident)
+        # where the compiled call puts a message's tick and its answer's length, and the answer
+        self.read, self.reply = np.zeros(2, np.int64), np.zeros(0, np.uint8)
 
     def _direct(self, config: RunConfig) -> LearningAgent | None:
         """The agent whose ticks are one compiled call that reads the state message too
@@ -234,7 +236,11 @@ class AgentNode(Participant):
         if fault:
             self.rejections.add(key, fault)
             return
-        self._answer(tick, actions, sizes)
+        reply = encode(
+            "action", self.keys.run_id, agent=self.ident, tick=tick, actions=actions.tobytes(),
+            entries=sizes.tobytes(),
+        )  # fmt: skip
+        self._send(tick, reply)
 
     def _tick_directly(self, key: str, payload: bytes) -> bool:
         """Read, learn from and answer the state message ``payload`` in one compiled call
@@ -244,13 +250,15 @@ class AgentNode(Participant):
         cost in an agent's own process."""
         if len(payload) > MAX_PAYLOAD:
             return False
-        agent, (actions, sizes) = self.direct, self.answers
+        agent, (actions, sizes), reply = self.direct, self.answers, self.reply
         rows = [agent.capacity]
         start = time.monotonic()
-        status = agent.observe_message(self.schema, payload, self.last_tick, self.read_tick, actions, sizes)
+        status = agent.observe_message(
+            self.schema, self.answer, payload, self.last_tick, self.read, actions, sizes, reply
+        )
         if status == UNREAD:
             return False
-        tick = int(self.read_tick[0])
+        tick = int(self.read[0])
         if status == STALE:
             self._old(key, tick)
             return True
@@ -259,7 +267,7 @@ class AgentNode(Participant):
             entries = StateReader.entries(payload, StateReader.message(payload, self.keys.run_id), self.codec)
             self.rejections.add(key, agent.fault(status, entries))
         else:
-            self._answer(tick, actions, sizes)
+            self._send(tick, reply[: self.read[1]].tobytes())
         return True
 
     def _old(self, key: str, tick: int) -> None:
@@ -271,19 +279,17 @@ class AgentNode(Participant):
         else:
             self.rejections.add(key, "stale tick")
 
-    def _answer(self, tick: int, actions: np.ndarray, sizes: np.ndarray) -> None:
-        self.last_tick = tick
-        self.last_reply = encode(
-            "action", self.keys.run_id, agent=self.ident, tick=tick, actions=actions.tobytes(),
-            entries=sizes.tobytes(),
-        )  # fmt: skip
-        self.bus.publish(self.action_key, self.last_reply)
+    def _send(self, tick: int, reply: bytes) -> None:
+        """Answer ``tick`` with action message ``reply``."""
+        self.last_tick, self.last_reply = tick, reply
+        self.bus.publish(self.action_key, reply)
 
     def _answers(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """The buffers a tick of ``n`` entries answers in (ACTION_COLUMNS' types), kept
         from tick to tick: the answer copies them into its message."""
         if self.answers is None or len(self.answers[0]) != n:
             self.answers = np.empty(n, ACTION_COLUMNS["actions"]), np.empty(n, ACTION_COLUMNS["entries"])
+            self.reply = np.zeros(self.answer.size(n), np.uint8)
         return self.answers
 
     def _learn(
