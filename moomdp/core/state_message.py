@@ -276,27 +276,29 @@ def _big_endian(out, at, value, size):
 
 
 @kernel(inline=True)
+def _sized(out, at, value, code, widths):
+    """``value`` after the first of msgpack's codes ``code``, ``code + 1``, ... (for 1,
+    2, 4, then 8 bytes, ``widths`` of them) whose width holds it, as msgpack writes an
+    unsigned int or a bin's length."""
+    k = 0
+    while k < widths - 1 and value >> (8 << k) != 0:
+        k += 1
+    out[at] = code + k
+    return _big_endian(out, at + 1, value, 1 << k)
+
+
+@kernel(inline=True)
 def _uint_item(out, at, value):
-    """msgpack's shortest form of unsigned ``value``, as msgpack writes it."""
+    """msgpack's shortest form of unsigned ``value``."""
     if value <= 0x7F:
         out[at] = value
         return at + 1
-    for code, size, top in ((0xCC, 1, 0xFF), (0xCD, 2, 0xFFFF), (0xCE, 4, 0xFFFFFFFF)):
-        if value <= top:
-            out[at] = code
-            return _big_endian(out, at + 1, value, size)
-    out[at] = 0xCF
-    return _big_endian(out, at + 1, value, 8)
+    return _sized(out, at, value, 0xCC, 4)
 
 
 @kernel(inline=True)
 def _bin_head(out, at, length):
-    for code, size, top in ((0xC4, 1, 0xFF), (0xC5, 2, 0xFFFF)):
-        if length <= top:
-            out[at] = code
-            return _big_endian(out, at + 1, length, size)
-    out[at] = 0xC6
-    return _big_endian(out, at + 1, length, 4)
+    return _sized(out, at, length, 0xC4, 3)
 
 
 @kernel(inline=True)
