@@ -47,7 +47,8 @@ class StateSchema:
 
     ``names`` holds, one after the other, the message's keys (:data:`KEYS`), the values
     its ``kind`` and ``run`` must have, and the class names, each ending at its entry of
-    ``ends``; ``classes`` is (count, bytes per code) per class.
+    ``ends``; ``classes`` is (count, bytes per code) per class. ``pieces``, ending at
+    ``piece_ends``, are the packed parts :func:`write` copies (``HEAD`` ... ``CLASS_KEYS``).
     """
 
     def __init__(self, run_id: str, codec: StateCodec) -> None:

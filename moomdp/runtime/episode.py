@@ -70,7 +70,6 @@ class Environments:
         self.discounted = np.zeros(slots)
         self.object_bytes = tuple(a.view(np.uint8) for a in self.classes)  # as state_message.write takes them
         self.message = np.zeros(0, np.uint8)  # where a state message is written, made at the first
-        self.joint_bytes = slots * len(domain.agents)  # the most a state message's joint actions take
         # a tick's transitions: each entry's reward and whether it ended in a terminal state
         self.step_reward = np.zeros(slots)
         self.step_terminal = np.zeros(slots, np.bool_)
@@ -148,8 +147,9 @@ class Environments:
         """The state message of ``tick`` for the trials ``slots``, in order (with the
         joint actions ``joint``, (entries, agents), of a run that publishes them)."""
         if not len(self.message):
-            per_entry = sum(a.shape[1] for a in self.object_bytes)
-            self.message = np.zeros(schema.size(len(self.done), per_entry, self.joint_bytes), np.uint8)
+            n, per_entry = len(self.done), sum(a.shape[1] for a in self.object_bytes)
+            most = schema.size(n, per_entry, n * len(self.domain.agents))  # joint actions too
+            self.message = np.zeros(most, np.uint8)
         joint_field = NO_JOINT_FIELD if joint is None else joint.reshape(-1)
         length = write(
             schema.pieces, schema.piece_ends, tick, slots, self.first, self.episode, self.step,
