@@ -197,7 +197,8 @@ def test_malformed_messages_on_every_topic_are_counted_and_change_nothing(refere
 
 def test_a_component_that_leaves_ends_the_run_naming_it():
     bus = LoopbackBus()
-    config = RunConfig(run_id="t", trials=1, episodes=50)
+    # long enough to outlast the orchestrator's grace after a departure many times over
+    config = RunConfig(run_id="t", trials=1, episodes=1000)
     orch = Orchestrator(bus, config)
     env = EnvServer(bus, "t")
     agents = [AgentNode(bus, "t", a) for a in config.agent_ids]

@@ -14,9 +14,9 @@ import time
 import numpy as np
 
 STAMPS = os.environ["MOOMDP_STAMPS"]
-WRAP = {  # module -> (class, method, marks before and after, or None)
+WRAP = {  # module -> (class, methods, marks before and after, or None); the first method it has
     "moomdp.runtime.env_server": [
-        ("EnvServer", "_publish_tick", None, "state"),
+        ("EnvServer", "_publish _publish_tick", None, "state"),  # the state goes out (older code: the latter)
         ("EnvServer", "_on_action", "answer", None),
     ],
     "moomdp.runtime.agent_node": [("AgentNode", "_on_state", "received", "published")],
@@ -52,8 +52,10 @@ class Wrapping(importlib.abc.MetaPathFinder):
 
         def patched(module):
             exec_module(module)
-            for cls, name, before, after in WRAP[fullname]:
-                if hasattr(getattr(module, cls), name):  # another version's components may lack it
+            for cls, names, before, after in WRAP[fullname]:
+                # another version's components may lack a method
+                name = next((n for n in names.split() if hasattr(getattr(module, cls), n)), None)
+                if name:
                     wrap(getattr(module, cls), name, before, after)
 
         spec.loader.exec_module = patched

@@ -19,8 +19,11 @@ editable install edited since) is not loaded, so both modes always run the same 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
+import inspect
+import types
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
@@ -126,6 +129,28 @@ def kernel(fn: Callable | None = None, *, inline: bool = False, export: Signatur
     from numba import njit
 
     return njit(cache=True, inline="always" if inline else "never")(fn)
+
+
+@functools.cache
+def kernel_with(keyed_by: Callable[[str], Callable], step_kernel: Callable) -> Callable:
+    """The kernel of the function ``keyed_by(identity)`` returns, which calls the
+    domain's compiled transition ``step_kernel`` as its global ``step_kernel``.
+
+    numba keys a kernel's code on disk by its arguments' types and its closure's values,
+    and keys a compiled function among them by the object, which is new in every
+    process: a kernel that took the domain's kernel as an argument, or closed over it,
+    would compile again in every process and add an entry to the cache each time. So the
+    domain's kernel is a global of the function, which is not part of the key, and the
+    closure holds what identifies it instead: its name and the digests of the package's
+    sources and of its own module, so that an edited source compiles anew."""
+    module = Path(inspect.getfile(step_kernel.py_func)).read_bytes()
+    identity = (
+        f"{step_kernel.__module__}.{step_kernel.__name__} {source_digest():x} "
+        f"{hashlib.sha256(module).hexdigest()}"
+    )
+    proto = keyed_by(identity)
+    scope = {**proto.__globals__, "step_kernel": step_kernel}
+    return kernel(types.FunctionType(proto.__code__, scope, proto.__name__, None, proto.__closure__))
 
 
 def _checked(compiled: Callable, name: str, signature: Signature) -> Callable:

@@ -30,7 +30,7 @@ from moomdp.core.config import RunConfig
 from moomdp.core.domain import RANK_SHIFT, SIGHT_SEEN, UNSEEN_RANK
 from moomdp.core.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
 from moomdp.core.seeding import generator, numpy_generator
-from moomdp.core.state_message import TICK, UNREAD, AnswerSchema, StateSchema, entries, read, write_answer
+from moomdp.core.step_messages import TICK, UNREAD, AnswerSchema, StateSchema, entries, read, write_answer
 from moomdp.learners import dooq, listed, qlearning, targeted
 from moomdp.learners.learner import Learner, LearnerError, Observation, Setting
 from moomdp.learners.qtable import EMPTY, TABLE, QTable, add, find
@@ -149,7 +149,8 @@ _TRACK, _RELEASED, _LIMITS, _VIEWS = array("i8", 2), array("b1"), array("i8"), a
 _LAYOUT, _SIGHT, _ACTS_ON, _AVAILABLE = array("i8", 3), array("i4", 4), array("u1", 2), array("u1", 3)
 _GENERATORS = (array("u4", 2), array("i8"))  # mt19937.streams
 _ANSWERS = (array("u1"), array("u4"))  # the actions and table sizes a tick answers with
-_PAYLOAD, _SCHEMA = array("u1", readonly=True), (array("u1"), array("i8"), array("i8", 2))  # StateSchema's
+_PAYLOAD = array("u1", readonly=True)
+_SCHEMA = (array("u1"), array("i8"), array("i8", 2), array("i8", 2))  # StateSchema's
 _ANSWER_SCHEMA = (array("u1"), array("i8"))  # AnswerSchema's
 STALE = -2
 """What :func:`observe_message` returns for a message whose tick is not after the last one."""
@@ -391,7 +392,7 @@ class LearningAgent(TrialAgent):
     ) -> int:  # fmt: skip
         """:meth:`observe` of the entries of state message ``payload``, one per trial of
         this agent, read in the same compiled call, which also writes the answer's message
-        into ``reply`` (:mod:`moomdp.core.state_message`); ``out`` gets the message's
+        into ``reply`` (:mod:`moomdp.core.step_messages`); ``out`` gets the message's
         tick and the answer's length.
 
         Returns:
@@ -403,10 +404,10 @@ class LearningAgent(TrialAgent):
         self.table.reserve(len(actions))
         self.ticks += 1
         return observe_message(
-            np.frombuffer(payload, np.uint8), schema.names, schema.ends, schema.classes, answer.pieces,
-            answer.ends, last_tick, out, self.first, self.ticks, self.released, self.track, self.mt, self.pos,
-            self.table.arrays(), self.limits, self.values, self.views, self.layout, self.sight, self.acts_on,
-            self.available, actions, sizes, reply,
+            np.frombuffer(payload, np.uint8), schema.names, schema.ends, schema.form, schema.classes,
+            answer.pieces, answer.piece_ends, last_tick, out, self.first, self.ticks, self.released,
+            self.track, self.mt, self.pos, self.table.arrays(), self.limits, self.values, self.views,
+            self.layout, self.sight, self.acts_on, self.available, actions, sizes, reply,
         )  # fmt: skip
 
     def value(self, slot: int, key: tuple[int, ...], action: int) -> float:
@@ -642,12 +643,12 @@ def observe_entries(
     _LIMITS, SETTINGS, _VIEWS, _LAYOUT, _SIGHT, _ACTS_ON, _AVAILABLE, *_ANSWERS, array("u1"),
 )))  # fmt: skip
 def observe_message(
-    payload, names, ends, classes, answer_pieces, answer_ends, last_tick, out, first, ticks, released, track,
-    mt, pos, table, limits, settings, views, layout, sight, acts_on, available, actions, sizes, reply,
+    payload, names, ends, form, classes, answer_pieces, answer_ends, last_tick, out, first, ticks, released,
+    track, mt, pos, table, limits, settings, views, layout, sight, acts_on, available, actions, sizes, reply,
 ):  # fmt: skip
     """See :meth:`LearningAgent.observe_message`: every entry of the message is the agent's."""
     spans = np.empty((len(ends), 2), np.int64)
-    n = read(payload, names, ends, classes, spans)
+    n = read(payload, names, ends, form, classes, spans)
     if n == UNREAD or n != len(actions):
         return UNREAD
     out[0] = spans[TICK, 0]

@@ -29,7 +29,7 @@ from moomdp.core.protocol import (
     encode,
     field,
 )
-from moomdp.core.state_message import UNREAD, AnswerSchema, StateSchema
+from moomdp.core.step_messages import UNREAD, AnswerSchema, StateSchema
 from moomdp.learners import learner
 from moomdp.learners.agent import STALE, Entries, HostedAgent, LearningAgent, TrialAgent, objects
 from moomdp.runtime.bus import Bus
@@ -244,7 +244,7 @@ class AgentNode(Participant):
 
     def _tick_directly(self, key: str, payload: bytes) -> bool:
         """Read, learn from and answer the state message ``payload`` in one compiled call
-        (:mod:`moomdp.core.state_message`), or return False with nothing changed for a
+        (:mod:`moomdp.core.step_messages`), or return False with nothing changed for a
         message that the Python reader must read: the two give each message the same
         outcome, but each of the Python one's ten-odd calls costs several times its hot
         cost in an agent's own process."""

@@ -21,7 +21,7 @@ from moomdp.core.config import RunConfig
 from moomdp.core.evaluation_starts import EvaluationStarts
 from moomdp.core.protocol import (
     ACTION_COLUMNS,
-    RUNNING,
+    MAX_PAYLOAD,
     ProtocolError,
     columns,
     decode,
@@ -30,10 +30,17 @@ from moomdp.core.protocol import (
     int_row,
 )
 from moomdp.core.schedule import trial_schedule
-from moomdp.core.state_message import StateSchema
+from moomdp.core.step_messages import AnswerSchema, StateSchema
 from moomdp.runtime.bus import Bus
 from moomdp.runtime.component import Participant, RunError
-from moomdp.runtime.episode import ACTION_FAULTS, Environments, action_fault, joint_actions, move_table
+from moomdp.runtime.episode import (
+    ACTION_FAULTS,
+    Environments,
+    action_fault,
+    joint_actions,
+    move_table,
+    take_answer,
+)
 
 HEARTBEAT = 1.0
 """Seconds between the empty result messages that show the server is stepping."""
@@ -74,7 +81,7 @@ class EnvServer(Participant):
         self.queued: dict[int, tuple[int, bool, int, int]] = {}
         self.tick_no = 0
         self.in_tick = np.zeros(0, np.int64)  # the slots sent in this tick, in entry order
-        self.replies: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # agent -> (actions, entries)
+        self.replies: set[str] = set()  # the agents that have answered this tick
         self.deadline = 0.0
         self.heartbeat = 0.0
         self.state_msg, self.sent_at = b"", 0.0  # this tick's state and when it went out, for RESEND
@@ -90,23 +97,22 @@ class EnvServer(Participant):
     def configure(self, config: RunConfig) -> None:
         domain = config.domain_model
         self.agents = config.agent_ids
-        self.action_range = {r.id: r.n_actions for r in config.roles}
-        self.publish_joint = any(r.observes_joint for r in config.roles)
-        self.observes_joint = config.observes_joint  # per slot
+        # per agent: its row in the tick's buffers, its actions' range and its answers' schema
+        self.answering = {
+            r.id: (a, r.n_actions, AnswerSchema(config.run_id, r.id)) for a, r in enumerate(config.roles)
+        }
         starts = EvaluationStarts(domain, config.seed, config.eval_starts) if config.eval_starts else None
         self.schedule = trial_schedule(config)
         self.envs = Environments(
-            domain, config.gamma, config.seed, config.first_trial, config.slots, config.trials, starts
-        )
+            domain, config.gamma, config.seed, config.first_trial, config.slots, config.trials, starts,
+            config.observes_joint,
+        )  # fmt: skip
         self.moves = move_table(config.roles, len(domain.agents))
         self.schema = StateSchema(config.run_id, self.envs.codec)
-        # buffers of a tick: the agents' actions, the joint actions, the entries that ended
+        # buffers of a tick: the agents' actions and table sizes, the joint actions, the entries that ended
         self.reply_actions = np.zeros((len(config.roles), config.slots), np.uint8)
-        n_agents = len(domain.agents)
-        self.joint = np.zeros((config.slots, n_agents), np.int64)
-        # per slot, the joint action that led to its current state: what a learner over
-        # joint actions (MAQL) learns from, sent with the state
-        self.last_joint = np.zeros((config.slots, n_agents), np.uint8)
+        self.reply_sizes = np.zeros((len(config.roles), config.slots), np.uint32)
+        self.joint = np.zeros((config.slots, len(domain.agents)), np.int64)
         self.ended = np.zeros(config.slots, np.int64)
 
     def new_trial(self, trial: int) -> TrialHandle:
@@ -115,7 +121,7 @@ class EnvServer(Participant):
         return TrialHandle(self.envs, slot)
 
     def rewind(self, tick_base: int) -> None:
-        self.active, self.queued, self.in_tick, self.replies = {}, {}, np.zeros(0, np.int64), {}
+        self.active, self.queued, self.in_tick, self.replies = {}, {}, np.zeros(0, np.int64), set()
         self.tick_no = tick_base
 
     def _on_episodes(self, key: str, payload: bytes) -> None:
@@ -155,25 +161,31 @@ class EnvServer(Participant):
             self._publish_tick()
 
     def _publish_tick(self) -> None:
-        slots = self.in_tick = np.fromiter(self.active.values(), np.int64, len(self.active))
-        if not len(slots):
-            return
+        slots = np.fromiter(self.active.values(), np.int64, len(self.active))
+        if len(slots):
+            self._publish(slots, self.envs.state_message(self.schema, self.tick_no + 1, slots))
+        else:
+            self.in_tick = slots
+
+    def _publish(self, slots: np.ndarray, state: bytes) -> None:
+        """Send the next tick's state message ``state``, whose entries are the trials ``slots``."""
+        self.in_tick, self.state_msg = slots, state
         self.tick_no += 1
-        self.replies = {}
+        self.replies = set()
         self.sent_at, self.waited = time.monotonic(), RESEND
         self.deadline = self.sent_at + self.timeout
-        # with the joint actions of the entries of MAQL's trials, in entry order
-        joint = self.last_joint[slots[self.observes_joint[slots]]] if self.publish_joint else None
-        self.state_msg = self.envs.state_message(self.schema, self.tick_no, slots, joint)
-        self.bus.publish(self.keys.state, self.state_msg)
+        self.bus.publish(self.keys.state, state)
         if self.sent_at >= self.next_view:  # viewers get a frame's worth, never holding a tick back
             self.next_view = self.sent_at + VIEW_EVERY
-            self.bus.publish(self.keys.view, self.state_msg, droppable=True)
+            self.bus.publish(self.keys.view, state, droppable=True)
 
     def _on_action(self, key: str, payload: bytes) -> None:
         agent = key.rsplit("/", 1)[-1]
+        answering = self.answering.get(agent) if self.config is not None else None
+        if answering is not None and self._take(agent, answering, payload):
+            return
         try:
-            if self.config is None or agent not in self.agents:
+            if answering is None:
                 raise ProtocolError("unknown agent")
             msg = decode(payload, "action", self.keys.run_id)
             if field(msg, "agent", str) != agent:
@@ -188,14 +200,34 @@ class EnvServer(Participant):
             reply = columns(msg, ACTION_COLUMNS)
             if len(reply["actions"]) != len(self.in_tick):
                 raise ProtocolError("entries do not match the tick")
-            fault = action_fault(reply["actions"], self.in_tick, self.envs.done, self.action_range[agent])
+            fault = action_fault(reply["actions"], self.in_tick, self.envs.done, answering[1])
             if fault:
                 raise ProtocolError(ACTION_FAULTS[fault])
         except ProtocolError as exc:
             self.rejections.add(key, exc.reason)
             return
-        self.replies[agent] = (reply["actions"], reply["entries"])
-        self.reply_actions[self.agents.index(agent), : len(self.in_tick)] = reply["actions"]
+        row, n = answering[0], len(self.in_tick)
+        self.reply_actions[row, :n], self.reply_sizes[row, :n] = reply["actions"], reply["entries"]
+        self._answered(agent)
+
+    def _take(self, agent: str, answering: tuple[int, int, AnswerSchema], payload: bytes) -> bool:
+        """Take ``agent``'s answer ``payload`` to this tick in one compiled call
+        (:func:`take_answer`), or return False with nothing changed for an answer that
+        the Python reader must read: the two give every answer the same outcome."""
+        if agent in self.replies or not len(self.in_tick) or len(payload) > MAX_PAYLOAD:
+            return False
+        row, limit, schema = answering
+        taken = take_answer(
+            np.frombuffer(payload, np.uint8), schema.names, schema.ends, schema.form, self.tick_no,
+            self.in_tick, self.envs.done, limit, self.reply_actions[row], self.reply_sizes[row],
+        )  # fmt: skip
+        if taken:
+            self._answered(agent)
+        return taken
+
+    def _answered(self, agent: str) -> None:
+        """``agent``'s answer to this tick is in its rows of the tick's buffers."""
+        self.replies.add(agent)
         if len(self.replies) == len(self.agents):
             if self.resent_tick == self.tick_no:
                 late = time.monotonic() - self.sent_at
@@ -205,16 +237,17 @@ class EnvServer(Participant):
     def _advance(self) -> None:
         slots, e = self.in_tick, self.envs
         n = len(slots)
-        replies = [self.replies[a] for a in self.agents]
-        joint, ended = self.joint[:n], self.ended[:n]
-        n_ended = joint_actions(self.reply_actions[:, :n], slots, e.done, self.moves, joint, ended)
-        if self.publish_joint:
-            running = np.flatnonzero(e.done[slots] == RUNNING)
-            self.last_joint[slots[running]] = joint[running]
+        replies, joint, ended = self.reply_actions[:, :n], self.joint[:n], self.ended[:n]
+        if len(self.active) == n:  # no trial joined in the tick: the next one has the same entries
+            state = e.advance(self.schema, self.tick_no + 1, slots, replies, self.moves, joint, ended)
+            if state:
+                self._publish(slots, state)
+                return
+        n_ended = joint_actions(replies, slots, e.done, self.moves, joint, ended)
         results, following = [], []  # following: ended trials whose next episode is queued
         for i in ended[:n_ended].tolist():
             s = int(slots[i])
-            entries = sum(int(sizes[i]) for _, sizes in replies) / len(replies)
+            entries = int(self.reply_sizes[:, i].sum()) / len(self.agents)
             trial = s + e.first
             results.append(
                 [trial, int(e.episode[s]), int(e.step[s]), float(e.ret[s]), float(e.discounted[s]), entries]

@@ -5,21 +5,18 @@ it goes on the wire) so one compiled call steps all the trials of a tick."""
 from __future__ import annotations
 
 import random
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from moomdp.core import mt19937
 from moomdp.core.algorithms import Role
-from moomdp.core.compiled import kernel
+from moomdp.core.compiled import kernel, kernel_with
 from moomdp.core.domain import DOES_NOT_ACT, Domain
 from moomdp.core.evaluation_starts import EvaluationStarts
 from moomdp.core.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
 from moomdp.core.seeding import generator
-from moomdp.core.state_message import StateSchema, write
-
-NO_JOINT_FIELD = np.zeros(0, np.uint8)
-"""The joint actions of a state message without them."""
+from moomdp.core.step_messages import ANSWER_COLUMN, ANSWER_TICK, SIZE_BYTES, StateSchema, read_answer, write
 
 
 class Environments:
@@ -31,7 +28,9 @@ class Environments:
     with probability below 1), so the states depend only on the episode sequence.
 
     With ``starts``, an evaluation episode starts from one of those fixed starts
-    instead, and the trial's generator draws nothing for it.
+    instead, and the trial's generator draws nothing for it. The entries of the slots
+    that ``observes_joint`` marks carry the joint action that led to their state, for a
+    learner over joint actions (MAQL).
 
     The transition is the domain's compiled one when it has one, else its ``step`` on
     the decoded state of each trial.
@@ -46,6 +45,7 @@ class Environments:
         slots: int,
         period: int,
         starts: EvaluationStarts | None = None,
+        observes_joint: np.ndarray | None = None,
     ) -> None:
         self.domain, self.gamma, self.seed, self.first, self.period = domain, gamma, seed, first, period
         self.starts = starts
@@ -70,6 +70,10 @@ class Environments:
         self.discounted = np.zeros(slots)
         self.object_bytes = tuple(a.view(np.uint8) for a in self.classes)  # as state_message.write takes them
         self.message = np.zeros(0, np.uint8)  # where a state message is written, made at the first
+        self.observes_joint = np.zeros(slots, np.bool_) if observes_joint is None else observes_joint
+        self.publish_joint = bool(self.observes_joint.any())
+        # per slot, the joint action that led to its current state
+        self.last_joint = np.zeros((slots, len(domain.agents)), np.uint8)
         # a tick's transitions: each entry's reward and whether it ended in a terminal state
         self.step_reward = np.zeros(slots)
         self.step_terminal = np.zeros(slots, np.bool_)
@@ -141,28 +145,52 @@ class Environments:
             for name, codes in snap["objects"].items():
                 self.objects[name][slot] = codes
 
-    def state_message(
-        self, schema: StateSchema, tick: int, slots: np.ndarray, joint: np.ndarray | None
-    ) -> bytes:
-        """The state message of ``tick`` for the trials ``slots``, in order (with the
-        joint actions ``joint``, (entries, agents), of a run that publishes them)."""
+    def _message_buffer(self, schema: StateSchema) -> np.ndarray:
+        """Where a state message is written: room for one of every slot."""
         if not len(self.message):
             n, per_entry = len(self.done), sum(a.shape[1] for a in self.object_bytes)
-            most = schema.size(n, per_entry, n * len(self.domain.agents))  # joint actions too
-            self.message = np.zeros(most, np.uint8)
-        joint_field = NO_JOINT_FIELD if joint is None else joint.reshape(-1)
+            self.message = np.zeros(schema.size(n, per_entry, self.last_joint.size), np.uint8)
+        return self.message
+
+    def state_message(self, schema: StateSchema, tick: int, slots: np.ndarray) -> bytes:
+        """The state message of ``tick`` for the trials ``slots``, in order."""
         length = write(
             schema.pieces, schema.piece_ends, tick, slots, self.first, self.episode, self.step,
-            self.evaluation, self.done, self.reward, self.object_bytes, joint_field, joint is not None,
-            self.message,
+            self.evaluation, self.done, self.reward, self.object_bytes, self.last_joint, self.observes_joint,
+            self.publish_joint, self._message_buffer(schema),
+        )  # fmt: skip
+        return self.message[:length].tobytes()
+
+    def advance(
+        self, schema: StateSchema, tick: int, slots: np.ndarray, replies: np.ndarray, moves: np.ndarray,
+        joint: np.ndarray, ended: np.ndarray,
+    ) -> bytes:  # fmt: skip
+        """The tick after one in which every trial ``slots`` ran, in one compiled call:
+        the joint actions of the nodes' ``replies`` (see :func:`joint_actions`), the step
+        (:meth:`act`) and the state message of tick ``tick`` for the same trials. Returns
+        the message; or, with nothing changed but ``joint`` and ``ended``, b"" if an
+        episode had ended (or the domain has no compiled transition)."""
+        if self.dynamics is None:
+            return b""
+        d = self.dynamics
+        length = compiled_advance(d.kernel)(
+            replies, slots, moves, joint, ended, self.classes, self.step_reward, self.step_terminal, self.mt,
+            self.pos, d.tables, self.gamma, self.step, self.cap, self.done, self.reward, self.ret,
+            self.discounted, self.last_joint, self.observes_joint, self.publish_joint, schema.pieces,
+            schema.piece_ends, tick, self.first, self.episode, self.evaluation, self.object_bytes,
+            self._message_buffer(schema),
         )  # fmt: skip
         return self.message[:length].tobytes()
 
     def act(self, slots: np.ndarray, joint: np.ndarray) -> None:
         """Apply joint action ``joint[i]`` (an action per agent, or ``DOES_NOT_ACT``) in
-        each trial ``slots[i]`` whose episode is running."""
+        each trial ``slots[i]`` whose episode is running (and keep it, where the next
+        entry carries it)."""
         n = len(slots)
         rewards, terminal = self.step_reward[:n], self.step_terminal[:n]
+        if self.publish_joint:
+            running = np.flatnonzero(self.done[slots] == RUNNING)
+            self.last_joint[slots[running]] = joint[running]
         if self.dynamics is not None:
             d = self.dynamics
             d.kernel(slots, joint, self.done, self.classes, rewards, terminal, self.mt, self.pos, d.tables)
@@ -246,3 +274,55 @@ def action_fault(actions, slots, done, limit) -> int:  # fmt: skip
         elif actions[i] != NO_ACTION:
             return 2
     return 0
+
+
+@kernel
+def take_answer(p, names, ends, form, tick, slots, done, limit, actions, sizes) -> bool:  # fmt: skip
+    """Take agent's action message ``p`` (its :class:`AnswerSchema`'s ``names``,
+    ``ends`` and ``form``) as its answer to tick ``tick`` of the trials ``slots``: if
+    the compiled reader reads it (:func:`read_answer`), it is of that tick, has an entry
+    per trial and no :func:`action_fault`, its columns go to ``actions`` and ``sizes``
+    and it returns True; else False, with nothing changed, for the Python reader."""
+    spans = np.empty((len(ends), 2), np.int64)
+    n = read_answer(p, names, ends, form, spans)
+    if n != len(slots) or spans[ANSWER_TICK, 0] != tick:
+        return False
+    at = spans[ANSWER_COLUMN, 0]
+    given = p[at : at + n]
+    if action_fault(given, slots, done, limit):
+        return False
+    actions[:n] = given
+    at = spans[ANSWER_COLUMN + 1, 0]
+    sizes.view(np.uint8)[: SIZE_BYTES * n] = p[at : at + SIZE_BYTES * n]
+    return True
+
+
+def _advance_keyed_by(identity: str) -> Callable:
+    """:func:`advance <compiled_advance>`'s Python function, its closure holding ``identity``."""
+
+    def advance(
+        replies, slots, moves, joint, ended, classes, step_reward, step_terminal, mt, pos, tables, gamma,
+        step, cap, done, reward, ret, discounted, last_joint, observes, with_joint, pieces, piece_ends, tick,
+        first, episode, evaluation, object_bytes, out,
+    ):  # fmt: skip
+        """See :meth:`Environments.advance`; returns the message's length, 0 for none.
+        ``step_kernel``, the domain's, is a global (see :func:`compiled_advance`)."""
+        identity  # noqa: B018 - a value of the closure, so a part of the disk cache's key
+        if joint_actions(replies, slots, done, moves, joint, ended):
+            return 0
+        if with_joint:
+            for i in range(len(slots)):
+                last_joint[slots[i], :] = joint[i, :]
+        step_kernel(slots, joint, done, classes, step_reward, step_terminal, mt, pos, tables)  # noqa: F821
+        record(slots, step_reward, step_terminal, gamma, step, cap, done, reward, ret, discounted)
+        return write(
+            pieces, piece_ends, tick, slots, first, episode, step, evaluation, done, reward, object_bytes,
+            last_joint, observes, with_joint, out,
+        )  # fmt: skip
+
+    return advance
+
+
+def compiled_advance(step_kernel: Callable) -> Callable:
+    """:meth:`Environments.advance`'s kernel, compiled with the domain's ``step_kernel``."""
+    return kernel_with(_advance_keyed_by, step_kernel)

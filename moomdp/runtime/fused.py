@@ -22,28 +22,23 @@ a compiled transition; :func:`unsupported` says why it cannot run a configuratio
 
 from __future__ import annotations
 
-import functools
-import hashlib
-import inspect
 import logging
 import operator
 import time
-import types
 from collections import Counter
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numba import literal_unroll
 
-from moomdp.core.compiled import kernel, source_digest
+from moomdp.core.compiled import kernel_with
 from moomdp.core.config import RunConfig
 from moomdp.core.domain import CodedDynamics
 from moomdp.core.evaluation_starts import EvaluationStarts
 from moomdp.core.results import Evaluations, Row, run_summary
 from moomdp.core.schedule import trial_schedule
-from moomdp.core.state_message import gather
+from moomdp.core.step_messages import gather
 from moomdp.learners.agent import CODE, NO_JOINT, Entries, LearningAgent, learn_entries
 from moomdp.runtime.component import RunError
 from moomdp.runtime.episode import Environments, joint_actions, move_table, record
@@ -81,8 +76,9 @@ class FusedRun:
         domain = config.domain_model
         starts = EvaluationStarts(domain, config.seed, config.eval_starts) if config.eval_starts else None
         self.envs = envs = Environments(
-            domain, config.gamma, config.seed, config.first_trial, config.slots, config.trials, starts
-        )
+            domain, config.gamma, config.seed, config.first_trial, config.slots, config.trials, starts,
+            config.observes_joint,
+        )  # fmt: skip
         why = unsupported(config, envs.dynamics)
         if why:
             raise RunError(why)
@@ -113,8 +109,6 @@ class FusedRun:
         self.learners: tuple = (None, [], ())  # the agents, their tables' arrays, what the kernel takes
         self.episode_ticks = compiled_ticks(envs.dynamics.kernel)
         self.step_tables = envs.dynamics.tables
-        self.publish_joint = bool(config.observes_joint.any())
-        self.last_joint = np.zeros((config.slots, n_agents), np.uint8)
         self.tick = (
             np.zeros(1, np.int64), move_table(config.roles, n_agents), np.zeros((n_nodes, 1), np.uint8),
             np.zeros((1, n_agents), np.int64), np.zeros(1, np.int64), np.zeros(1), np.zeros(1, np.bool_),
@@ -172,7 +166,7 @@ class FusedRun:
         e = self.envs
         env = (
             e.first, e.gamma, e.episode, e.step, e.evaluation, e.done, e.reward, e.cap, e.ret, e.discounted,
-            e.mt, e.pos, self.last_joint, self.publish_joint,
+            e.mt, e.pos, e.last_joint, e.publish_joint,
         )  # fmt: skip
         message = (self.u4, self.u1, self.reward, self.objects, self.joint_in, self.entries)
         return self.episode_ticks(
@@ -261,22 +255,6 @@ def _ticks_keyed_by(identity: str) -> Callable:
     return episode_ticks
 
 
-@functools.cache
 def compiled_ticks(step_kernel: Callable) -> Callable:
-    """:func:`episode_ticks <_ticks_keyed_by>` compiled with the domain's ``step_kernel``.
-
-    numba keys a kernel's code on disk by its arguments' types and its closure's values,
-    and keys a compiled function among them by the object, which is new in every
-    process: an engine that took the domain's kernel as an argument, or closed over it,
-    would compile again in every process and add an entry to the cache each time. So the
-    domain's kernel is a global of the engine's function, which is not part of the key,
-    and the closure holds what identifies it instead: its name and the digests of the
-    package's sources and of its own module, so that an edited source compiles anew."""
-    module = Path(inspect.getfile(step_kernel.py_func)).read_bytes()
-    identity = (
-        f"{step_kernel.__module__}.{step_kernel.__name__} {source_digest():x} "
-        f"{hashlib.sha256(module).hexdigest()}"
-    )
-    proto = _ticks_keyed_by(identity)
-    scope = {**proto.__globals__, "step_kernel": step_kernel}
-    return kernel(types.FunctionType(proto.__code__, scope, proto.__name__, None, proto.__closure__))
+    """:func:`episode_ticks <_ticks_keyed_by>` compiled with the domain's ``step_kernel``."""
+    return kernel_with(_ticks_keyed_by, step_kernel)

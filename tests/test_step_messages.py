@@ -1,17 +1,21 @@
-"""The compiled writer of state messages writes protocol.encode's bytes, and the compiled
-reader gives each message the Python reader's outcome: the same entries where it reads
-one, and where it does not, nothing read at all."""
+"""The compiled writers of the step messages write protocol.encode's bytes, and the
+compiled readers give each message the Python reader's outcome: the same entries where
+they read one, and where they do not, nothing read at all."""
 
 import msgpack
 import numpy as np
 import pytest
 
 from moomdp.app.launch import run_loopback
-from moomdp.core import state_message
+from moomdp.core import step_messages
 from moomdp.core.config import RunConfig
 from moomdp.core.protocol import STATE_COLUMNS, ProtocolError, column_bytes, encode, field
-from moomdp.core.state_message import TICK, UNREAD, AnswerSchema, StateSchema
+from moomdp.core.step_messages import TICK, UNREAD, AnswerSchema, StateSchema
+from moomdp.runtime import env_server
 from moomdp.runtime.agent_node import StateReader
+from moomdp.runtime.bus import LoopbackBus
+from moomdp.runtime.env_server import EnvServer
+from moomdp.runtime.episode import Environments
 
 RUN = "r1"
 DOMAINS = {  # one of one-byte codes, one of two-byte codes (400 miner positions), another domain
@@ -46,8 +50,8 @@ def compiled_read(payload: bytes, schema: StateSchema) -> tuple[int, tuple] | No
     """(tick, entries) as the compiled reader reads them, or None where it does not."""
     p = np.frombuffer(payload, np.uint8)
     spans = np.empty((len(schema.ends), 2), np.int64)
-    n = state_message.read(p, schema.names, schema.ends, schema.classes, spans)
-    return None if n == UNREAD else (int(spans[TICK, 0]), state_message.entries(p, spans, schema.classes, n))
+    n = step_messages.read(p, schema.names, schema.ends, schema.form, schema.classes, spans)
+    return None if n == UNREAD else (int(spans[TICK, 0]), step_messages.entries(p, spans, schema.classes, n))
 
 
 def same(a: tuple[int, tuple], b: tuple[int, tuple]) -> bool:
@@ -65,21 +69,22 @@ def test_the_writer_writes_what_encode_does(domain):
     evaluation, done = rng.integers(0, 2, slots) == 1, rng.integers(0, 3, slots)
     reward = rng.random(slots) * 100
     by_class = tuple(c.view(np.uint8) for c in codes.values())
+    last_joint = rng.integers(0, 5, (slots, 3)).astype(np.uint8)
+    observes = rng.integers(0, 2, slots) == 1  # the slots whose entries carry their joint action
     for n in (0, 1, 70, 300):  # 300 entries: columns past 255 bytes, a longer bin head
         for tick in (1, 127, 128, 255, 256, 65_535, 65_536, 2**32 - 1, 2**32):  # each width of an int
             for with_joint in (False, True):
                 at = rng.permutation(slots)[:n]
-                joint = rng.integers(0, 5, 3 * n).astype(np.uint8)
-                out = np.zeros(schema.size(n, sum(c.shape[1] for c in by_class), len(joint)), np.uint8)
-                trials = (at, 5, episode, step, evaluation, done, reward, by_class)
+                out = np.zeros(schema.size(n, sum(c.shape[1] for c in by_class), 3 * n), np.uint8)
+                trials = (at, 5, episode, step, evaluation, done, reward, by_class, last_joint, observes)
                 pieces = (schema.pieces, schema.piece_ends, tick)
-                length = state_message.write(*pieces, *trials, joint, with_joint, out)
+                length = step_messages.write(*pieces, *trials, with_joint, out)
                 fields = column_bytes(
                     STATE_COLUMNS, trial=at + 5, episode=episode[at], step=step[at],
                     evaluation=evaluation[at], reward=reward[at], done=done[at],
                 )  # fmt: skip
                 if with_joint:
-                    fields["joint"] = joint.tobytes()
+                    fields["joint"] = last_joint[at[observes[at]]].tobytes()
                 objects = {name: c[at].tobytes() for name, c in codes.items()}
                 assert out[:length].tobytes() == encode("state", RUN, tick=tick, objects=objects, **fields)
 
@@ -91,7 +96,7 @@ def test_the_answer_writer_writes_what_encode_does():
             actions = rng.integers(0, 255, n).astype(np.uint8)
             sizes = rng.integers(0, 2**32, n).astype(np.uint32)
             out = np.zeros(answer.size(n), np.uint8)
-            length = state_message.write_answer(answer.pieces, answer.ends, tick, actions, sizes, out)
+            length = step_messages.write_answer(answer.pieces, answer.piece_ends, tick, actions, sizes, out)
             expected = encode(
                 "action", RUN, agent="miner-1", tick=tick, actions=actions.tobytes(), entries=sizes.tobytes()
             )
@@ -137,6 +142,14 @@ def test_key_order_is_free_but_unknown_repeated_or_mistyped_fields_are_left_to_p
     assert compiled_read(repeated, schema) is None
 
 
+def forgery(payload: bytes, rng: np.random.Generator) -> bytes:
+    """``payload`` with one to three bytes changed."""
+    forged = bytearray(payload)
+    for at in rng.integers(0, len(payload), rng.integers(1, 4)):
+        forged[at] = rng.integers(0, 256)
+    return bytes(forged)
+
+
 def test_forged_bytes_are_read_only_as_python_reads_them():
     codec = DOMAINS["goldmine"].domain_model.codec()
     schema, rng = StateSchema(RUN, codec), np.random.default_rng(3)
@@ -144,13 +157,11 @@ def test_forged_bytes_are_read_only_as_python_reads_them():
     for end in range(len(payload)):  # every truncation
         assert compiled_read(payload[:end], schema) is None
     read = 0
-    for _ in range(3000):  # one to three bytes changed
-        forged = bytearray(payload)
-        for at in rng.integers(0, len(payload), rng.integers(1, 4)):
-            forged[at] = rng.integers(0, 256)
-        got = compiled_read(bytes(forged), schema)
+    for _ in range(3000):
+        forged = forgery(payload, rng)
+        got = compiled_read(forged, schema)
         if got is not None:
-            assert same(got, python_read(bytes(forged), codec))
+            assert same(got, python_read(forged, codec))
             read += 1
     assert 0 < read < 3000  # both outcomes were tried
 
@@ -162,3 +173,64 @@ def test_an_agent_with_one_built_in_learner_reads_its_ticks_in_the_compiled_call
     orchestrator = run_loopback(RunConfig(trials=1, episodes=3, eval_every=50, seed=1))
     assert orchestrator.summary()["env_steps"] > 100
     assert len(python_reads) == 3  # each agent's first tick, which sizes its answer's buffers
+
+
+def env_in_a_tick(python_only: bool) -> EnvServer:
+    """An env server in loopback whose first tick, of three Goldmine trials, is out; with
+    ``python_only``, one that reads every answer in Python."""
+    bus = LoopbackBus()
+    env = EnvServer(bus, RUN)
+    if python_only:
+        env._take = lambda *args: False
+    config = RunConfig(run_id=RUN, trials=3).to_dict()
+    bus.publish(f"moomdp/{RUN}/config", encode("config", RUN, config=config))
+    bus.dispatch(0.1)
+    bus.publish(f"moomdp/{RUN}/episodes", encode("episodes", RUN, trials=[[t, 0, 0, 0] for t in range(3)]))
+    bus.dispatch(0.1)
+    assert env.tick_no == 1 and len(env.in_tick) == 3
+    return env
+
+
+def answer_outcome(env: EnvServer, key: str, payload: bytes) -> tuple:
+    """What answer ``payload`` on ``key`` does to ``env``: its rejections, who has
+    answered, and the answers' buffers; then forget the answer, to try the next."""
+    env.bus.publish(key, payload)
+    env.bus.dispatch(0.0)
+    buffers = env.reply_actions.tolist(), env.reply_sizes.tolist()
+    outcome = (dict(env.rejections.counts), set(env.replies), *buffers)
+    env.replies.clear()
+    return outcome
+
+
+def test_forged_answers_are_taken_only_as_the_python_reader_takes_them():
+    compiled, python, rng = env_in_a_tick(False), env_in_a_tick(True), np.random.default_rng(6)
+    key = f"moomdp/{RUN}/action/miner-1"
+    valid = encode("action", RUN, agent="miner-1", tick=1, actions=bytes([0, 3, 1]), entries=bytes(range(12)))
+    others = [
+        valid[:-1],
+        valid + b"\0",
+        valid.replace(b"miner-1", b"miner-2"),
+        encode("action", RUN, agent="miner-1", tick=1, actions=bytes([0, 9, 1]), entries=bytes(12)),
+        encode("action", RUN, agent="miner-1", tick=2, actions=bytes([0, 3, 1]), entries=bytes(12)),
+        encode("action", RUN, agent="miner-1", tick=1, actions=bytes([0, 3]), entries=bytes(8)),
+        encode("action", RUN, agent="miner-1", tick=1, actions=bytes([0, 3, 1]), entries=bytes(8)),
+        encode("action", RUN, agent="miner-1", tick=1, actions=bytes([0, 3, 1]), entries=bytes(12), note=1),
+    ]
+    taken = 0
+    for payload in [valid, *others, *(forgery(valid, rng) for _ in range(2000))]:
+        got = answer_outcome(compiled, key, payload)
+        assert got == answer_outcome(python, key, payload)
+        taken += bool(got[1])
+    assert 0 < taken < 2000 and compiled.rejections.total > 100  # both outcomes were tried
+    assert answer_outcome(compiled, key, valid)[3][1][:3] == list(np.frombuffer(bytes(range(12)), "<u4"))
+
+
+def test_the_env_server_reads_answers_and_steps_in_compiled_calls(monkeypatch):
+    decoded, written = [], []
+    decode, state_message = env_server.decode, Environments.state_message
+    monkeypatch.setattr(env_server, "decode", lambda *a: decoded.append(a[1]) or decode(*a))
+    monkeypatch.setattr(Environments, "state_message", lambda *a: written.append(1) or state_message(*a))
+    orchestrator = run_loopback(RunConfig(trials=1, episodes=3, eval_every=50, seed=1))
+    assert orchestrator.summary()["env_steps"] > 100
+    assert "action" not in decoded
+    assert len(written) == 3  # the first state of each episode; the others come with the step

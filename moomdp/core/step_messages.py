@@ -1,21 +1,24 @@
-"""A state message read and written in compiled code, for a tick in one call.
+"""The step messages, a tick's state and the agents' answers, read and written in
+compiled code, for a tick in one call.
 
 The Python reader (:func:`moomdp.core.protocol.decode`, then one array per column and
-class) costs about ten msgpack and numpy calls a tick, the writer as many, and in a
+class) costs about ten msgpack and numpy calls a message, the writer as many, and in a
 component's own process, whose caches the other processes of a step have just run
 through, each costs several times what it does in a loop. So an agent node with one
-built-in learner reads the message inside its compiled call
+built-in learner reads the state message inside its compiled call
 (:func:`moomdp.learners.agent.observe_message`): :func:`read` finds each field's bytes
 in the payload and :func:`entries` copies the columns and objects out as the kernels
-take them, and :func:`write_answer` writes its answer; the env server writes the state
-message in one call, :func:`write`.
+take them, and :func:`write_answer` writes its answer. The env server writes the state
+message in one call, :func:`write`, and reads each answer in one,
+:func:`read_answer` (:func:`moomdp.runtime.episode.take_answer`).
 
-Both writers write the very bytes of :func:`moomdp.core.protocol.encode`. :func:`read`
-reads the messages as the env server writes them: one msgpack map holding each key of
+Both writers write the very bytes of :func:`moomdp.core.protocol.encode`. The readers
+read the messages as the components write them: one msgpack map holding each key of
 the schema once and no other, integers unsigned, byte strings as ``bin``, nothing after
-the map. On anything else it returns :data:`UNREAD` and the caller reads the message in
-Python, which takes every valid message and names the fault of an invalid one; so both
-readers give every message the same outcome, and the Python one stays the reference.
+the map. On anything else they return :data:`UNREAD` and the caller reads the message
+in Python, which takes every valid message and names the fault of an invalid one; so
+both readers give every message the same outcome, and the Python one stays the
+reference.
 """
 
 from __future__ import annotations
@@ -28,13 +31,20 @@ from moomdp.core.compiled import kernel
 from moomdp.core.protocol import ACTION_COLUMNS, SCHEMA_VERSION, STATE_COLUMNS
 
 UNREAD = -1
-"""What :func:`read` returns for a message it leaves to the Python reader."""
-V, KIND, RUN, TICK, OBJECTS = range(5)
+"""What a reader returns for a message it leaves to the Python reader."""
+UINT, MAP, STR, BIN = range(4)
+"""The kinds of a field's value (those :func:`_head` tells apart): an unsigned integer,
+a map of byte strings, a str and a byte string."""
+V, KIND, RUN = range(3)  # the keys every message starts its schema with
+TICK, OBJECTS = 3, 4  # a state message's next keys
 COLUMN = 5  # the first of STATE_COLUMNS, in their order
 STATE, RUN_ID = COLUMN + len(STATE_COLUMNS), COLUMN + len(STATE_COLUMNS) + 1  # expected values
 CLASSES = RUN_ID + 1  # the first class name
 KEYS = ("v", "kind", "run", "tick", "objects", *STATE_COLUMNS)
 ITEMSIZE = np.array([dtype.itemsize for dtype in STATE_COLUMNS.values()], np.int64)
+ANSWER_KEYS = ("v", "kind", "run", "agent", "tick", *ACTION_COLUMNS)
+AGENT, ANSWER_TICK, ANSWER_COLUMN = 3, 4, 5  # an action message's keys after RUN
+SIZE_BYTES = ACTION_COLUMNS["entries"].itemsize  # an answer's entry: one action byte, then these
 # the pieces :func:`write` copies: the map's head up to the tick's key (without and with a
 # joint field), the objects' key and map head, the joint field's key, then each class
 # name, then each column's key
@@ -47,12 +57,18 @@ class StateSchema:
 
     ``names`` holds, one after the other, the message's keys (:data:`KEYS`), the values
     its ``kind`` and ``run`` must have, and the class names, each ending at its entry of
-    ``ends``; ``classes`` is (count, bytes per code) per class. ``pieces``, ending at
-    ``piece_ends``, are the packed parts :func:`write` copies (``HEAD`` ... ``CLASS_KEYS``).
+    ``ends``; ``form`` is the kind of each key's value and what it must be (see
+    :func:`_fields`); ``classes`` is (count, bytes per code) per class. ``pieces``,
+    ending at ``piece_ends``, are the packed parts :func:`write` copies (``HEAD`` ...
+    ``CLASS_KEYS``).
     """
 
     def __init__(self, run_id: str, codec: StateCodec) -> None:
         self.names, self.ends = _concatenated([w.encode() for w in (*KEYS, "state", run_id, *codec.counts)])
+        self.form = _form(
+            (UINT, SCHEMA_VERSION), (STR, STATE), (STR, RUN_ID), (UINT, -1),
+            (MAP, CLASSES, len(codec.counts)), *[(BIN,)] * len(STATE_COLUMNS),
+        )  # fmt: skip
         self.classes = np.array(
             [(count, codec.dtype[name].itemsize) for name, count in codec.counts.items()], np.int64
         ).reshape(-1, 2)
@@ -77,16 +93,24 @@ class StateSchema:
 
 
 class AnswerSchema:
-    """The pieces of agent ``agent``'s action messages in run ``run_id`` that
-    :func:`write_answer` copies: the map's head up to the tick's key, then each column's
-    key."""
+    """Agent ``agent``'s action messages in run ``run_id``: what :func:`read_answer`
+    matches them against (``names``, ending at ``ends``: :data:`ANSWER_KEYS`, then the
+    values of ``kind``, ``run`` and ``agent``; ``form`` as in :class:`StateSchema`), and
+    the pieces :func:`write_answer` copies (``pieces``, ending at ``piece_ends``: the
+    map's head up to the tick's key, then each column's key)."""
 
     def __init__(self, run_id: str, agent: str) -> None:
+        first_value = len(ANSWER_KEYS)
+        self.names, self.ends = _concatenated([w.encode() for w in (*ANSWER_KEYS, "action", run_id, agent)])
+        self.form = _form(
+            (UINT, SCHEMA_VERSION), (STR, first_value), (STR, first_value + 1), (STR, first_value + 2),
+            (UINT, -1), *[(BIN,)] * len(ACTION_COLUMNS),
+        )  # fmt: skip
         packer = msgpack.Packer()
         fixed = ("v", SCHEMA_VERSION, "kind", "action", "run", run_id, "agent", agent)
         fields = len(fixed) // 2 + 1 + len(ACTION_COLUMNS)  # and the tick
         head = packer.pack_map_header(fields) + b"".join(map(packer.pack, (*fixed, "tick")))
-        self.pieces, self.ends = _concatenated([head, *map(packer.pack, ACTION_COLUMNS)])
+        self.pieces, self.piece_ends = _concatenated([head, *map(packer.pack, ACTION_COLUMNS)])
 
     def size(self, entries: int) -> int:
         """The most bytes an answer to ``entries`` entries takes."""
@@ -101,6 +125,11 @@ class AnswerSchema:
 def _concatenated(words: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
     """``words`` one after the other, and where each ends."""
     return np.frombuffer(b"".join(words), np.uint8), np.cumsum([len(w) for w in words]).astype(np.int64)
+
+
+def _form(*keys: tuple[int, ...]) -> np.ndarray:
+    """Per key, (kind, what it must be, how many): see :func:`_fields`."""
+    return np.array([(*key, 0, 0)[:3] for key in keys], np.int64)
 
 
 @kernel(inline=True)
@@ -164,62 +193,87 @@ def _which(p, at, length, names, ends, first, last):
     return -1
 
 
-@kernel
-def read(p, names, ends, classes, spans):
+@kernel(inline=True)
+def _fields(p, names, ends, form, spans):
+    """Find the fields of msgpack map ``p``, whose keys are the words ``0 ..
+    len(form) - 1`` of ``names``, each once and no other, and nothing after the map.
+    Key k's value is of kind ``form[k, 0]``: a ``UINT``, which must be ``form[k, 1]``
+    unless that is -1 (``spans[k, 0]`` gets it); a ``STR``, which must be the word
+    ``form[k, 1]``; a ``BIN`` (``spans[k]``: where its bytes start and how many); a
+    ``MAP`` whose keys are the ``form[k, 2]`` words from ``form[k, 1]`` on, each once,
+    of ``BIN`` values (``spans[word]``: its bytes). Returns whether it is so."""
+    n_keys = len(form)
+    spans[:] = -1
+    kind, size, i = _head(p, 0)
+    if kind != MAP or size != n_keys:
+        return False
+    for _ in range(n_keys):
+        kind, length, i = _head(p, i)
+        if kind != STR or i + length > len(p):
+            return False
+        key = _which(p, i, length, names, ends, 0, n_keys)
+        if key < 0 or spans[key, 0] >= 0:
+            return False
+        kind, value, i = _head(p, i + length)
+        if kind != form[key, 0]:
+            return False
+        if kind == UINT:
+            if form[key, 1] >= 0 and value != form[key, 1]:
+                return False
+            spans[key, 0] = value
+        elif kind == MAP:
+            first, count = form[key, 1], form[key, 2]
+            if value != count:
+                return False
+            spans[key, 0] = i
+            for _ in range(count):
+                kind, length, i = _head(p, i)
+                if kind != STR or i + length > len(p):
+                    return False
+                word = _which(p, i, length, names, ends, first, first + count)
+                if word < 0 or spans[word, 0] >= 0:
+                    return False
+                kind, length, i = _head(p, i + length)
+                if kind != BIN or i + length > len(p):
+                    return False
+                spans[word, 0], spans[word, 1] = i, length
+                i += length
+        else:
+            if i + value > len(p):
+                return False
+            if kind == STR and _which(p, i, value, names, ends, form[key, 1], form[key, 1] + 1) < 0:
+                return False
+            spans[key, 0], spans[key, 1] = i, value
+            i += value
+    return i == len(p)
+
+
+@kernel(inline=True)
+def read(p, names, ends, form, classes, spans):
     """Find the fields of state message ``p`` (see :class:`StateSchema`): per key and
     class, ``spans`` gets where its bytes start and how many there are (the value itself
     for ``v`` and ``tick``). Returns the number of entries, or :data:`UNREAD`."""
-    n_keys, n_classes = COLUMN + len(ITEMSIZE), len(classes)
-    spans[:] = -1
-    kind, size, i = _head(p, 0)
-    if kind != 1 or size != n_keys:
+    if not _fields(p, names, ends, form, spans):
         return UNREAD
-    for _ in range(n_keys):
-        kind, length, i = _head(p, i)
-        if kind != 2 or i + length > len(p):
-            return UNREAD
-        key = _which(p, i, length, names, ends, 0, n_keys)
-        if key < 0 or spans[key, 0] >= 0:
-            return UNREAD
-        kind, value, i = _head(p, i + length)
-        if key == V or key == TICK:
-            if kind != 0:
-                return UNREAD
-            spans[key, 0] = value
-            continue
-        if key == OBJECTS:
-            if kind != 1 or value != n_classes:
-                return UNREAD
-            spans[key, 0] = i
-            for _ in range(n_classes):
-                kind, length, i = _head(p, i)
-                if kind != 2 or i + length > len(p):
-                    return UNREAD
-                c = _which(p, i, length, names, ends, CLASSES, CLASSES + n_classes)
-                if c < 0 or spans[c, 0] >= 0:
-                    return UNREAD
-                kind, length, i = _head(p, i + length)
-                if kind != 3 or i + length > len(p):
-                    return UNREAD
-                spans[c, 0], spans[c, 1] = i, length
-                i += length
-            continue
-        if kind != (2 if key == KIND or key == RUN else 3) or i + value > len(p):
-            return UNREAD
-        spans[key, 0], spans[key, 1] = i, value
-        i += value
-    if i != len(p) or spans[V, 0] != SCHEMA_VERSION:
-        return UNREAD
-    for key, word in ((KIND, STATE), (RUN, RUN_ID)):
-        if _which(p, spans[key, 0], spans[key, 1], names, ends, word, word + 1) != word:
-            return UNREAD
     n = spans[COLUMN, 1] // ITEMSIZE[0]
     for c in range(len(ITEMSIZE)):
         if spans[COLUMN + c, 1] != n * ITEMSIZE[c]:
             return UNREAD
-    for c in range(n_classes):
+    for c in range(len(classes)):
         if spans[CLASSES + c, 1] != n * classes[c, 0] * classes[c, 1]:
             return UNREAD
+    return n
+
+
+@kernel(inline=True)
+def read_answer(p, names, ends, form, spans):
+    """Find the fields of action message ``p`` (see :class:`AnswerSchema`), as
+    :func:`read` does. Returns the number of entries, or :data:`UNREAD`."""
+    if not _fields(p, names, ends, form, spans):
+        return UNREAD
+    n = spans[ANSWER_COLUMN, 1]
+    if spans[ANSWER_COLUMN + 1, 1] != SIZE_BYTES * n:
+        return UNREAD
     return n
 
 
@@ -322,12 +376,14 @@ def gather(slots, first, episode, step, evaluation, done, reward, out_u4, out_u1
 
 @kernel
 def write(
-    pieces, ends, tick, slots, first, episode, step, evaluation, done, reward, objects, joint, with_joint, out
+    pieces, ends, tick, slots, first, episode, step, evaluation, done, reward, objects, last_joint, observes,
+    with_joint, out,
 ):  # fmt: skip
     """The state message of tick ``tick`` for the trials ``slots`` into ``out`` (see
-    :class:`StateSchema`; ``objects``: per class its codes' bytes, a row per slot; the
-    joint field ``joint`` if ``with_joint``), byte for byte what
-    :func:`moomdp.core.protocol.encode` writes; returns its length."""
+    :class:`StateSchema`; ``objects``: per class its codes' bytes, a row per slot; if
+    ``with_joint``, the joint field: ``last_joint``'s row of each slot that ``observes``
+    marks, in entry order), byte for byte what :func:`moomdp.core.protocol.encode`
+    writes; returns its length."""
     n = len(slots)
     at = _uint_item(out, _piece(out, 0, pieces, ends, HEAD_WITH_JOINT if with_joint else HEAD), tick)
     at = _piece(out, at, pieces, ends, OBJECTS_HEAD)
@@ -349,7 +405,16 @@ def write(
     at = _bin(out, _piece(out, at, pieces, ends, column + 4), rewards)
     at = _bin(out, _piece(out, at, pieces, ends, column + 5), u1[1])
     if with_joint:
-        at = _bin(out, _piece(out, at, pieces, ends, JOINT_KEY), joint)
+        marked = 0
+        for i in range(n):
+            marked += observes[slots[i]]
+        width = last_joint.shape[1]
+        at = _bin_head(out, _piece(out, at, pieces, ends, JOINT_KEY), marked * width)
+        for i in range(n):
+            if observes[slots[i]]:
+                for k in range(width):
+                    out[at + k] = last_joint[slots[i], k]
+                at += width
     return at
 
 
