@@ -1,20 +1,24 @@
 """How the kernels, the core's ``@kernel`` functions, are compiled.
 
-By default numba compiles each one just in time, and caches the machine code on disk.
+The agent's entry points, the kernels declared with ``export`` (:data:`EXPORTS`), have an
+ahead-of-time build: the extension module ``moomdp.learners._kernels``, which ``pip
+install`` compiles with ``numba.pycc`` when the machine has a C compiler (see
+:mod:`moomdp.learners.aot`). Where it is built and up to date, each exported kernel is
+the compiled module's function, behind a check of its arguments' types, since the
+compiled code trusts them; the learners' kernels, the largest, then never compile in a
+process, which would take minutes on a fresh install. The other kernels are compiled by
+numba just in time, with the machine code cached on disk; a kernel compiled just in
+time that calls an exported one compiles the exported one's Python function into its
+code (a numba ``overload`` of the checked function). Without the build, every kernel
+compiles just in time.
 
-An agent node asks for the ahead-of-time build instead, with :func:`load_ahead_of_time`.
-That build is the extension module ``moomdp.learners._kernels``. ``pip install`` compiles it
-with ``numba.pycc`` when the machine has a C compiler (see :mod:`moomdp.learners.aot`). Loading
-it needs neither numba nor LLVM, whose modules and pages more than double an agent's
-peak memory (docs/performance.md has the figures).
-
-In that mode:
-- each kernel declared with ``export`` (:data:`EXPORTS`) is the compiled module's
-  function, behind a check of its arguments' types, since the compiled code trusts them;
-- the other kernels stay plain Python. Only compiled code calls them on the hot path.
+An agent node asks for more with :func:`load_ahead_of_time`: the kernels other than the
+exported ones stay plain Python, since only compiled code calls them on the hot path, so
+the process needs neither numba nor LLVM, whose modules and pages more than double an
+agent's peak memory (docs/performance.md has the figures).
 
 The build records a digest of the package's sources. A build older than the sources (an
-editable install edited since) is not loaded, so both modes always run the same code.
+editable install edited since) is not loaded, so every mode always runs the same code.
 """
 
 from __future__ import annotations
@@ -69,7 +73,8 @@ arguments, as its ``@kernel(export=...)`` declares them: the agent's entry point
 AOT_MODULE = "moomdp.learners._kernels"
 _NOTHING = object()  # what no argument is
 STALE = "older than the sources"
-_aot: ModuleType | None = None
+_aot: ModuleType | None = None  # the build, in an agent's process (load_ahead_of_time)
+_exports: tuple[ModuleType | None] | None = None  # the build the exported kernels come from, once looked up
 _decorated = False
 
 
@@ -109,7 +114,7 @@ def load_ahead_of_time() -> str:
 
 
 def ahead_of_time() -> bool:
-    """Whether the kernels are the ahead-of-time ones."""
+    """Whether this is an agent's process that loaded the ahead-of-time kernels."""
     return _aot is not None
 
 
@@ -119,13 +124,22 @@ def kernel(fn: Callable | None = None, *, inline: bool = False, export: Signatur
     and arguments, makes it one of the agent's entry points (:data:`EXPORTS`)."""
     if fn is None:
         return lambda f: kernel(f, inline=inline, export=export)
-    global _decorated
+    global _decorated, _exports
     _decorated = True
     name = f"{fn.__module__.removeprefix('moomdp.')}.{fn.__name__}"
     if export is not None:
         EXPORTS[name] = export
     if _aot is not None:
         return _checked(getattr(_aot, name.replace(".", "_")), name, export) if export else fn
+    if export is not None:
+        if _exports is None:
+            _exports = (built()[0],)
+        if _exports[0] is not None:
+            from numba.extending import overload
+
+            call = _checked(getattr(_exports[0], name.replace(".", "_")), name, export)
+            overload(call, strict=False)(lambda *args: fn)  # what compiled code calls for it
+            return call
     from numba import njit
 
     return njit(cache=True, inline="always" if inline else "never")(fn)
