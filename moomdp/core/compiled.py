@@ -171,25 +171,36 @@ def _checked(compiled: Callable, name: str, signature: Signature) -> Callable:
     """``compiled`` behind a check of its arguments against ``signature``: an
     ahead-of-time kernel reads whatever memory it is given as the types it expects.
 
-    An argument that is the very object that passed at its place in the last call is not
-    checked again: an array keeps its dtype, dimensions and layout for life (growing in
-    place keeps all three) and a tuple its items, so a call pays only for what is new in
-    it (a tick's entries), not for the Q-table's and the learner's arrays every tick."""
+    An argument that is one of the objects that passed at its place in the last calls
+    (the learners of a loopback run call in turn) is not checked again: an array keeps
+    its dtype, dimensions and layout for life (growing in place keeps all three) and a
+    tuple its items, so a call pays only for what is new in it (a tick's entries), not
+    for the Q-table's and the learner's arrays every tick."""
     args = signature[1]
     passed: list[Any] = [_NOTHING] * len(args)
+    known: list[dict[int, Any]] = [{} for _ in args]  # per place, by id: the last objects that passed
 
     def call(*values: Any) -> Any:
         if len(values) != len(args):
             raise TypeError(f"{name}: takes {len(args)} arguments, not {len(values)}")
         for i, value in enumerate(values):
             if value is not passed[i]:
-                if not _fits(value, args[i]):
-                    raise TypeError(f"{name}: {_mismatch(values, args)}")
+                if known[i].get(id(value)) is not value:
+                    if not _fits(value, args[i]):
+                        raise TypeError(f"{name}: {_mismatch(values, args)}")
+                    if len(known[i]) >= KNOWN:
+                        known[i].clear()
+                    known[i][id(value)] = value
                 passed[i] = value
         return compiled(*values)
 
     call.__name__ = call.__qualname__ = name
     return call
+
+
+KNOWN = 4
+"""Objects remembered per place as checked, at most: one per learner of a loopback run's
+nodes, and one more (those it keeps alive are a Q-table's replaced indexes, at most)."""
 
 
 def _mismatch(values: tuple, args: tuple[Arg | Group, ...]) -> str:
