@@ -68,7 +68,7 @@ class Environments:
         self.reward = np.zeros(slots)
         self.ret = np.zeros(slots)
         self.discounted = np.zeros(slots)
-        self.object_bytes = tuple(a.view(np.uint8) for a in self.classes)  # as state_message.write takes them
+        self.object_bytes = tuple(a.view(np.uint8) for a in self.classes)  # as step_messages.write takes them
         self.message = np.zeros(0, np.uint8)  # where a state message is written, made at the first
         self.observes_joint = np.zeros(slots, np.bool_) if observes_joint is None else observes_joint
         self.publish_joint = bool(self.observes_joint.any())
@@ -278,7 +278,7 @@ def action_fault(actions, slots, done, limit) -> int:  # fmt: skip
 
 @kernel
 def take_answer(p, names, ends, form, tick, slots, done, limit, actions, sizes) -> bool:  # fmt: skip
-    """Take agent's action message ``p`` (its :class:`AnswerSchema`'s ``names``,
+    """Take an agent's action message ``p`` (its :class:`AnswerSchema`'s ``names``,
     ``ends`` and ``form``) as its answer to tick ``tick`` of the trials ``slots``: if
     the compiled reader reads it (:func:`read_answer`), it is of that tick, has an entry
     per trial and no :func:`action_fault`, its columns go to ``actions`` and ``sizes``
