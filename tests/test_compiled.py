@@ -119,6 +119,30 @@ def test_a_tuple_argument_is_checked_field_by_field():
         check(entries._replace(objects=np.zeros((1, 2), np.uint8)), *args)
 
 
+def test_a_bound_kernel_checks_its_fixed_arguments_once_and_its_free_ones_every_call():
+    kernels = built_kernels()
+    name = "learners.qtable.find"
+    find = compiled._checked(kernels.learners_qtable_find, name, compiled.EXPORTS[name])
+    index, keys, owner = np.full(8, -1, np.int32), np.zeros((4, 2), np.int16), np.full(4, -1, np.int32)
+    slot = np.int64(0)
+    with pytest.raises(TypeError, match="from argument 3 on, argument 1 is not a C-contiguous 1-D int32"):
+        compiled.bind(find, slot, np.array([3, 4], np.int64))
+    with pytest.raises(TypeError, match="takes 5 arguments, not 6"):
+        compiled.bind(find, *[owner] * 6)
+    key = np.array([3, 4], np.int32)
+    bound = compiled.bind(find, slot, key)
+    assert (
+        bound(index, keys, owner)
+        == bound.unchecked(index, keys, owner)
+        == find(index, keys, owner, slot, key)
+        == -1
+    )
+    with pytest.raises(TypeError, match="argument 1 is not a C-contiguous 2-D int16 array"):
+        bound(index, keys.T, owner)
+    with pytest.raises(TypeError, match="takes 3 arguments, not 5"):
+        bound(index, keys, owner, slot, key)
+
+
 def run_python(code: str) -> str:
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr

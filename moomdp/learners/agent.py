@@ -17,7 +17,7 @@ call, :func:`observe_entries`, as each call has a fixed cost.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -25,7 +25,7 @@ import numpy as np
 from moomdp.core import mt19937
 from moomdp.core.algorithms import roles
 from moomdp.core.codec import StateCodec
-from moomdp.core.compiled import FLOAT, INT, VOID, Group, array, kernel
+from moomdp.core.compiled import FLOAT, INT, VOID, Group, array, bind, kernel
 from moomdp.core.config import RunConfig
 from moomdp.core.domain import RANK_SHIFT, SIGHT_SEEN, UNSEEN_RANK
 from moomdp.core.protocol import NO_ACTION, RUNNING, TERMINAL, TRUNCATED
@@ -386,29 +386,41 @@ class LearningAgent(TrialAgent):
         )  # fmt: skip
         return self.fault(fault, entries)
 
-    def observe_message(
-        self, schema: StateSchema, answer: AnswerSchema, payload: bytes, last_tick: int, out: np.ndarray,
-        actions: np.ndarray, sizes: np.ndarray, reply: np.ndarray,
-    ) -> int:  # fmt: skip
-        """:meth:`observe` of the entries of state message ``payload``, one per trial of
-        this agent, read in the same compiled call, which also writes the answer's message
-        into ``reply`` (:mod:`moomdp.core.step_messages`); ``out`` gets the message's
-        tick and the answer's length.
+    def message_tick(
+        self, schema: StateSchema, answer: AnswerSchema, out: np.ndarray, actions: np.ndarray,
+        sizes: np.ndarray, reply: np.ndarray,
+    ) -> Callable[[bytes, int], int]:  # fmt: skip
+        """A call ``tick(payload, last_tick)`` that does :meth:`observe` of the entries of
+        state message ``payload``, one per trial of this agent, read in the same compiled
+        call, which also writes the answer's message into ``reply``
+        (:mod:`moomdp.core.step_messages`); ``out`` gets the message's tick and the
+        answer's length. Everything but the message and the last tick answered is bound
+        to the compiled call, and checked, once (again when the Q-table's index is
+        replaced): on an agent's hot path those checks cost more than the kernel's work.
 
-        Returns:
-            UNREAD, with nothing changed, for a message to read in Python (also one of
-            another number of entries than ``len(actions)``); STALE, with nothing changed
-            but ``out``, for one whose tick is not after ``last_tick``; else 0 or the
-            fault code of :func:`check_entries` (:meth:`fault` says what it is).
+        ``tick`` returns UNREAD, with nothing changed, for a message to read in Python
+        (also one of another number of entries than ``len(actions)``); STALE, with
+        nothing changed but ``out``, for one whose tick is not after ``last_tick``; else
+        0 or the fault code of :func:`check_entries` (:meth:`fault` says what it is).
         """
-        self.table.reserve(len(actions))
-        self.ticks += 1
-        return observe_message(
-            np.frombuffer(payload, np.uint8), schema.names, schema.ends, schema.form, schema.classes,
-            answer.pieces, answer.piece_ends, last_tick, out, self.first, self.ticks, self.released,
-            self.track, self.mt, self.pos, self.table.arrays(), self.limits, self.values, self.views,
-            self.layout, self.sight, self.acts_on, self.available, actions, sizes, reply,
-        )  # fmt: skip
+        table, n = self.table, len(actions)
+        bound: list[Any] = [None, None]  # the table's arrays, and the call bound to them
+
+        def tick(payload: bytes, last_tick: int) -> int:
+            table.reserve(n)
+            arrays = table.arrays()
+            if arrays is not bound[0]:
+                bound[:] = arrays, bind(
+                    observe_message, schema.names, schema.ends, schema.form, schema.classes, answer.pieces,
+                    answer.piece_ends, out, self.first, self.released, self.track, self.mt, self.pos, arrays,
+                    self.limits, self.values, self.views, self.layout, self.sight, self.acts_on,
+                    self.available, actions, sizes, reply,
+                )  # fmt: skip
+            self.ticks += 1
+            # of the kernel's types by construction: checking them would cost as much as its work
+            return bound[1].unchecked(np.frombuffer(payload, np.uint8), int(last_tick), self.ticks)
+
+        return tick
 
     def value(self, slot: int, key: tuple[int, ...], action: int) -> float:
         """Q(s, a) in one trial (0 if never updated), for inspection."""
@@ -639,14 +651,16 @@ def observe_entries(
 
 
 @kernel(export=(INT, (
-    _PAYLOAD, *_SCHEMA, *_ANSWER_SCHEMA, INT, array("i8"), INT, INT, _RELEASED, _TRACK, *_GENERATORS, TABLE,
+    _PAYLOAD, INT, INT, *_SCHEMA, *_ANSWER_SCHEMA, array("i8"), INT, _RELEASED, _TRACK, *_GENERATORS, TABLE,
     _LIMITS, SETTINGS, _VIEWS, _LAYOUT, _SIGHT, _ACTS_ON, _AVAILABLE, *_ANSWERS, array("u1"),
 )))  # fmt: skip
 def observe_message(
-    payload, names, ends, form, classes, answer_pieces, answer_ends, last_tick, out, first, ticks, released,
+    payload, last_tick, ticks, names, ends, form, classes, answer_pieces, answer_ends, out, first, released,
     track, mt, pos, table, limits, settings, views, layout, sight, acts_on, available, actions, sizes, reply,
 ):  # fmt: skip
-    """See :meth:`LearningAgent.observe_message`: every entry of the message is the agent's."""
+    """See :meth:`LearningAgent.message_tick`: every entry of the message is the agent's.
+    The arguments that change from message to message come first, for
+    :func:`~moomdp.core.compiled.bind`."""
     spans = np.empty((len(ends), 2), np.int64)
     n = read(payload, names, ends, form, classes, spans)
     if n == UNREAD or n != len(actions):

@@ -160,10 +160,11 @@ class AgentNode(Participant):
         self.answer = AnswerSchema(config.run_id, self.ident)
         # where the compiled call puts a message's tick and its answer's length, and the answer
         self.read, self.reply = np.zeros(2, np.int64), np.zeros(0, np.uint8)
+        self.tick_message: Callable[[bytes, int], int] | None = None  # the direct agent's, once answering
 
     def _direct(self, config: RunConfig) -> LearningAgent | None:
         """The agent whose ticks are one compiled call that reads the state message too
-        (:meth:`LearningAgent.observe_message`): the node's only agent, if it is a
+        (:meth:`LearningAgent.message_tick`): the node's only agent, if it is a
         built-in learner that takes no joint actions; else None."""
         (agent,) = self.agents if len(self.agents) == 1 else (None,)
         return agent if isinstance(agent, LearningAgent) and not agent.observes_joint else None
@@ -250,12 +251,13 @@ class AgentNode(Participant):
         cost in an agent's own process."""
         if len(payload) > MAX_PAYLOAD:
             return False
-        agent, (actions, sizes), reply = self.direct, self.answers, self.reply
+        agent = self.direct
+        if self.tick_message is None:
+            buffers = self.read, *self.answers, self.reply
+            self.tick_message = agent.message_tick(self.schema, self.answer, *buffers)
         rows = [agent.capacity]
         start = time.monotonic()
-        status = agent.observe_message(
-            self.schema, self.answer, payload, self.last_tick, self.read, actions, sizes, reply
-        )
+        status = self.tick_message(payload, self.last_tick)
         if status == UNREAD:
             return False
         tick = int(self.read[0])
@@ -267,7 +269,7 @@ class AgentNode(Participant):
             entries = StateReader.entries(payload, StateReader.message(payload, self.keys.run_id), self.codec)
             self.rejections.add(key, agent.fault(status, entries))
         else:
-            self._send(tick, reply[: self.read[1]].tobytes())
+            self._send(tick, self.reply[: self.read[1]].tobytes())
         return True
 
     def _old(self, key: str, tick: int) -> None:
@@ -290,6 +292,7 @@ class AgentNode(Participant):
         if self.answers is None or len(self.answers[0]) != n:
             self.answers = np.empty(n, ACTION_COLUMNS["actions"]), np.empty(n, ACTION_COLUMNS["entries"])
             self.reply = np.zeros(self.answer.size(n), np.uint8)
+            self.tick_message = None  # bound to the buffers it answers in
         return self.answers
 
     def _learn(
