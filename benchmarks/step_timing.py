@@ -7,7 +7,9 @@ with a clock read at each step's milestones in every process: the env server's s
 published, each agent's handler entered and its answer published, each answer's
 handler entered at the env server. CLOCK_MONOTONIC is one clock for the whole machine,
 so the differences between processes are times on the way. Prints the medians over
-the middle 60% of the steps. The components are the installed ones; ``step_marks/``'s
+the middle 60% of the steps, and then the floor that the run's own work sets: the
+fan-out with the env server's part and an agent's handler's CPU spun into it, beside a
+bare one (the marks add a few µs to each). The components are the installed ones; ``step_marks/``'s
 ``sitecustomize`` module, put on the processes' path for the run, wraps the handlers as
 their modules load.
 """
@@ -113,6 +115,15 @@ def main() -> None:
         ("the whole handler", "received", "published"),
     ):
         print(f"    {part:<55} {middle(spans(marks[agents[0]], start, end, 3)):8.1f} us")
+    # the floor this run's own work sets: the fan-out with that work spun into it, beside a bare one
+    env_part = middle(walls["the last answer's handler to the next state published"])
+    agent_part = middle(spans(marks[agents[0]], "received", "published", 3))
+    bare = round_trip_floor(2000, echoes=3)[0] * 1e6
+    floor = round_trip_floor(2000, echoes=3, work=(env_part / 1e6, agent_part / 1e6))[0] * 1e6
+    print(
+        f"  the fan-out with this run's work spun into it (the env server's {env_part:.0f} us, each agent's"
+        f" {agent_part:.0f} us): {floor:.1f} us, {floor / bare:.2f} x a bare one beside it ({bare:.1f} us)"
+    )
 
 
 if __name__ == "__main__":
