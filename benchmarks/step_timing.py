@@ -9,9 +9,9 @@ handler entered at the env server. CLOCK_MONOTONIC is one clock for the whole ma
 so the differences between processes are times on the way. Prints the medians over
 the middle 60% of the steps, and then the floor that the run's own work sets: the
 fan-out with the env server's part and an agent's handler's CPU spun into it, beside a
-bare one (the marks add a few µs to each). The components are the installed ones; ``step_marks/``'s
-``sitecustomize`` module, put on the processes' path for the run, wraps the handlers as
-their modules load.
+bare one (the marks add a few µs to each). The components are the installed ones;
+``step_marks/``'s ``sitecustomize`` module, put on the processes' path for the run,
+wraps the handlers as their modules load.
 """
 
 from __future__ import annotations

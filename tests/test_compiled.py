@@ -119,28 +119,20 @@ def test_a_tuple_argument_is_checked_field_by_field():
         check(entries._replace(objects=np.zeros((1, 2), np.uint8)), *args)
 
 
-def test_a_bound_kernel_checks_its_fixed_arguments_once_and_its_free_ones_every_call():
+def test_a_bound_kernel_checks_its_fixed_arguments_once_and_passes_its_free_ones_first():
     kernels = built_kernels()
     name = "learners.qtable.find"
     find = compiled._checked(kernels.learners_qtable_find, name, compiled.EXPORTS[name])
     index, keys, owner = np.full(8, -1, np.int32), np.zeros((4, 2), np.int16), np.full(4, -1, np.int32)
-    slot = np.int64(0)
+    keys[2], owner[2] = (3, 4), 1  # row 2 holds key (3, 4) of slot 1
+    kernels.learners_qtable_rehash(index, keys, owner, 4)
     with pytest.raises(TypeError, match="from argument 3 on, argument 1 is not a C-contiguous 1-D int32"):
-        compiled.bind(find, slot, np.array([3, 4], np.int64))
+        compiled.bind(find, 1, np.array([3, 4], np.int64))
     with pytest.raises(TypeError, match="takes 5 arguments, not 6"):
         compiled.bind(find, *[owner] * 6)
-    key = np.array([3, 4], np.int32)
-    bound = compiled.bind(find, slot, key)
-    assert (
-        bound(index, keys, owner)
-        == bound.unchecked(index, keys, owner)
-        == find(index, keys, owner, slot, key)
-        == -1
-    )
-    with pytest.raises(TypeError, match="argument 1 is not a C-contiguous 2-D int16 array"):
-        bound(index, keys.T, owner)
-    with pytest.raises(TypeError, match="takes 3 arguments, not 5"):
-        bound(index, keys, owner, slot, key)
+    assert compiled.bind(find, 1, np.array([3, 4], np.int32))(index, keys, owner) == 2
+    assert compiled.bind(find, 0, np.array([3, 4], np.int32))(index, keys, owner) == -1
+    assert compiled.bind(find, 1, np.array([4, 3], np.int32))(index, keys, owner) == -1
 
 
 def run_python(code: str) -> str:

@@ -201,33 +201,31 @@ def _checked(compiled: Callable, name: str, signature: Signature) -> Callable:
 
 def bind(kernel: Callable, *fixed: Any) -> Callable:
     """``kernel`` with its last arguments ``fixed``: ``bind(kernel, *fixed)(*free)`` is
-    ``kernel(*free, *fixed)``.
+    ``kernel(*free, *fixed)``, for a hot path that hands a kernel the same persistent
+    arrays every call.
 
     For a kernel run from its ahead-of-time build, ``fixed`` is checked here, once, and
-    a call checks only its free arguments: a hot path that hands a kernel the same
-    persistent arrays every call pays neither for their checks nor for passing them
-    through Python. The call's ``unchecked`` skips the free arguments' check too, for a
-    caller that makes them of the kernel's types itself (a fresh ``np.frombuffer`` of
-    bytes is a C-contiguous 1-D array of its dtype). Bind again when one of the fixed
-    arguments is replaced (growing in place keeps it).
+    the free arguments are not checked at all: the caller makes them of the kernel's
+    types itself (a fresh ``np.frombuffer`` of bytes is a C-contiguous 1-D array of its
+    dtype), and pays for neither check. A kernel compiled by numba keeps its
+    dispatcher's typing of every call. Bind again when a fixed argument is replaced
+    (growing in place keeps it).
 
     Raises:
         TypeError: ``fixed`` does not fit the kernel's last arguments.
     """
     unchecked = getattr(kernel, "unchecked", None)
-    if unchecked is None:  # compiled by numba, whose dispatcher types every call
-
-        def call(*free: Any) -> Any:
-            return kernel(*free, *fixed)
-
-        call.unchecked = call  # type: ignore[attr-defined]
-        return call
-    result, args = kernel.signature
-    n_free = len(args) - len(fixed)
-    why = _mismatch(fixed, args[n_free:]) if n_free >= 0 else f"takes {len(args)} arguments, not {len(fixed)}"
-    if why:
-        raise TypeError(f"{kernel.__name__}: of its arguments from argument {n_free} on, {why}")
-    return _checked(lambda *free: unchecked(*free, *fixed), kernel.__name__, (result, args[:n_free]))
+    if unchecked is None:  # compiled by numba
+        unchecked = kernel
+    else:
+        args = kernel.signature[1]
+        n_free = len(args) - len(fixed)
+        if n_free < 0:
+            raise TypeError(f"{kernel.__name__}: takes {len(args)} arguments, not {len(fixed)}")
+        why = _mismatch(fixed, args[n_free:])
+        if why:
+            raise TypeError(f"{kernel.__name__}: of its arguments from argument {n_free} on, {why}")
+    return lambda *free: unchecked(*free, *fixed)
 
 
 KNOWN = 4

@@ -404,21 +404,23 @@ class LearningAgent(TrialAgent):
         0 or the fault code of :func:`check_entries` (:meth:`fault` says what it is).
         """
         table, n = self.table, len(actions)
-        bound: list[Any] = [None, None]  # the table's arrays, and the call bound to them
+        arrays: tuple[np.ndarray, ...] = ()  # the table's, as the call is bound to them
+        call: Callable[..., int] = observe_message
 
         def tick(payload: bytes, last_tick: int) -> int:
+            nonlocal arrays, call
             table.reserve(n)
-            arrays = table.arrays()
-            if arrays is not bound[0]:
-                bound[:] = arrays, bind(
+            if (current := table.arrays()) is not arrays:
+                arrays = current
+                call = bind(
                     observe_message, schema.names, schema.ends, schema.form, schema.classes, answer.pieces,
                     answer.piece_ends, out, self.first, self.released, self.track, self.mt, self.pos, arrays,
                     self.limits, self.values, self.views, self.layout, self.sight, self.acts_on,
                     self.available, actions, sizes, reply,
                 )  # fmt: skip
             self.ticks += 1
-            # of the kernel's types by construction: checking them would cost as much as its work
-            return bound[1].unchecked(np.frombuffer(payload, np.uint8), int(last_tick), self.ticks)
+            # the free arguments, of the kernel's types by construction: bind checks them never
+            return call(np.frombuffer(payload, np.uint8), int(last_tick), self.ticks)
 
         return tick
 
