@@ -163,3 +163,16 @@ def test_asking_for_them_after_the_kernels_are_compiled_is_an_error():
 
     with pytest.raises(RuntimeError, match="before the kernels' modules are imported"):
         compiled.load_ahead_of_time()
+
+
+def test_the_builder_compiles_the_sources_beside_an_up_to_date_build():
+    """pycc compiles each kernel's Python function, which the build's own functions, what
+    an up-to-date build makes the exported kernels, do not have."""
+    built_kernels()
+    assert (
+        run_python(
+            "from moomdp.learners import aot; aot.compiler(); from moomdp.learners import qtable"
+            "; print(type(qtable.find).__name__)"
+        )
+        == "CPUDispatcher"
+    )

@@ -6,6 +6,7 @@ import time
 import pytest
 
 from moomdp.app.launch import free_port
+from moomdp.runtime import zenoh_bus
 from moomdp.runtime.zenoh_bus import Inbox, ZenohBus, zenoh_config
 
 
@@ -62,6 +63,44 @@ def test_streams_and_other_subscriptions_deliver_every_sample_whether_the_bus_po
             pass
         assert sorted(got) == sorted((key, b"%d" % i) for key in ("t/stream", "t/plain") for i in range(50))
         assert [p for key, p in got if key == "t/stream"] == [b"%d" % i for i in range(50)]
+    finally:
+        sender.close()
+        receiver.close()
+
+
+def test_a_quiet_bus_naps_longer_and_sees_the_next_stream_sample_all_the_same():
+    """A component waiting for its run looks at its streams every QUIET_NAP once QUIET
+    has passed without a delivery, not every NAP (2,000 wake-ups a second, a tenth of a
+    core); a delivery makes it look every NAP again."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    receiver = ZenohBus(zenoh_config("router", listen=[endpoint]))
+    sender = ZenohBus(zenoh_config("client", connect=[endpoint]))
+    try:
+        got = []
+        receiver.subscribe("t/stream", lambda key, payload: got.append(payload), stream=True)
+        deadline = time.monotonic() + 10
+        while not got:  # until the subscription reaches the sender
+            assert time.monotonic() < deadline, "the probes never arrived"
+            sender.publish("t/stream", b"probe")
+            receiver.dispatch(0.1)
+        while receiver.dispatch(0.2):  # the probes still on their way
+            pass
+        naps: list[float] = []
+        wait = receiver._inbox.wait
+        receiver._inbox.wait = lambda timeout: naps.append(timeout) or wait(timeout)
+        spell = zenoh_bus.QUIET + 0.3
+        assert receiver.dispatch(spell) == 0
+        quiet = naps.index(zenoh_bus.QUIET_NAP)  # the first nap once quiet
+        assert set(naps[:quiet]) <= {zenoh_bus.NAP} and max(naps[quiet:]) == zenoh_bus.QUIET_NAP
+        assert len(naps) - quiet <= 200 * spell  # at most 200 wake-ups a second, not 2,000
+        got.clear()
+        sender.publish("t/stream", b"after")
+        while not got and receiver.dispatch(5.0):
+            pass
+        assert got == [b"after"]
+        naps.clear()
+        receiver.dispatch(0.05)
+        assert naps and max(naps) == zenoh_bus.NAP  # traffic again: back to short naps
     finally:
         sender.close()
         receiver.close()

@@ -113,6 +113,15 @@ def load_ahead_of_time() -> str:
     return why_not
 
 
+def compile_from_sources() -> None:
+    """Compile every kernel from its Python source, ignoring any build: what the
+    ahead-of-time builder itself does. Must run before an exported kernel is declared."""
+    global _exports
+    if EXPORTS and _exports != (None,):
+        raise RuntimeError("compile_from_sources() must run before the agent's kernels are declared")
+    _exports = (None,)
+
+
 def ahead_of_time() -> bool:
     """Whether this is an agent's process that loaded the ahead-of-time kernels."""
     return _aot is not None

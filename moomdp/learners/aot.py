@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numba import from_dtype, types
 
+from moomdp.core import compiled
 from moomdp.core.compiled import AOT_MODULE, EXPORTS, Arg, Group, source_digest
 
 with warnings.catch_warnings():
@@ -40,6 +41,7 @@ def compiler() -> CC:
     """The pycc compiler of ``moomdp.learners._kernels``: every export under its name with dots
     made underscores, and ``source_digest()``, the digest of the sources it was built from."""
     cc = CC(AOT_MODULE.rpartition(".")[2])
+    compiled.compile_from_sources()  # not the functions of a build already in place
     for module in AGENT_MODULES:
         importlib.import_module(module)
     for name, (result, args) in EXPORTS.items():

@@ -27,6 +27,14 @@ NAP = 0.0005
 """Seconds a sleeping bus with streams waits for a sample of its other subscriptions
 before it looks at its streams again: how late a stream sample can be seen after a
 quiet spell."""
+QUIET = 0.5
+"""Seconds without a delivery after which a bus with streams naps ``QUIET_NAP`` at a
+time instead: a component waiting for its run (or for a restarted peer) would spend a
+tenth of a core on two thousand wake-ups a second."""
+QUIET_NAP = 0.01
+"""Seconds a quiet bus with streams naps: how late the first stream sample after a
+quiet spell can be seen. An ordinary subscription's sample (a configuration, a control
+message) still wakes it at once, and ends the quiet spell."""
 MAX_QUEUED = 100_000
 """Samples waiting for dispatch before new ones are dropped (a polling bus's stream holds
 its sender back instead). Lockstep traffic keeps a handful in flight, so only a flood
@@ -155,10 +163,10 @@ class ZenohBus(Bus):
     all of them keep one order. A stream's samples wait in a Zenoh channel that
     :meth:`dispatch` reads directly: no thread hop and no lock handed over per sample
     (docs/performance.md has what that saves). Nothing wakes the dispatching thread for
-    them, so it naps ``NAP`` at a time while it waits. A bus that does not poll
-    (``spin`` 0) therefore takes its streams' samples through the callback too, which
-    wakes it at once: it sleeps between samples instead of polling, the better choice
-    when two runs share the cores.
+    them, so it naps ``NAP`` at a time while it waits (``QUIET_NAP`` once quiet). A bus
+    that does not poll (``spin`` 0) therefore takes its streams' samples through the
+    callback too, which wakes it at once: it sleeps between samples instead of polling,
+    the better choice when two runs share the cores.
     """
 
     def __init__(self, config: zenoh.Config, spin: float = SPIN) -> None:
@@ -188,6 +196,7 @@ class ZenohBus(Bus):
         self.routes = config.get_json("mode") == '"router"'
         self.spin = spin
         self._busy = False  # the last dispatch ran handlers: traffic is flowing
+        self._last_delivery = time.perf_counter()
 
     def publish(self, key: str, payload: bytes, droppable: bool = False) -> None:
         pub = self._publishers.get(key)
@@ -243,14 +252,18 @@ class ZenohBus(Bus):
         while True:
             ran = self._run_waiting()
             now = time.perf_counter()
+            if ran:
+                self._last_delivery = now
             if ran or now >= deadline:
                 self._busy = ran > 0
                 return ran
             if now < spin_until:
                 os.sched_yield()
                 continue
-            # with streams to look at, wake every NAP; without, sleep until a sample
-            self._inbox.wait(min(NAP, deadline - now) if self._streams else deadline - now)
+            # with streams to look at, wake every NAP (QUIET_NAP once quiet); without,
+            # sleep until a sample
+            nap = NAP if now - self._last_delivery < QUIET else QUIET_NAP
+            self._inbox.wait(min(nap, deadline - now) if self._streams else deadline - now)
 
     def _run_waiting(self) -> int:
         """Run every delivery waiting now, streams' and others'; return how many."""
