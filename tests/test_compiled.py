@@ -3,6 +3,7 @@
 the numbers the just-in-time kernels give."""
 
 import importlib
+import os
 import shutil
 import subprocess
 import sys
@@ -176,3 +177,25 @@ def test_the_builder_compiles_the_sources_beside_an_up_to_date_build():
         )
         == "CPUDispatcher"
     )
+
+
+def test_a_kernel_keyed_by_the_sources_is_cached_anew_for_other_sources(tmp_path):
+    """numba names a function's disk-cache entry by its own file; the copy of an exported
+    kernel that compiled callers call is named by the package's digest as well, so an
+    edit of a kernel it calls, in another file, does not leave it cached."""
+    (tmp_path / "tiny.py").write_text("def twice(x):\n    return 2 * x\n")
+    run = (
+        "import sys; sys.path.insert(0, {where!r}); from numba import njit; from moomdp.core import compiled"
+        "; compiled.source_digest = lambda: {digest}; import tiny"
+        "; print(njit(cache=True)(compiled.keyed_by_sources(tiny.twice))(21))"
+    )
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    for digest in (0xABC, 0xABC, 0xDEF):
+        code = run.format(where=str(tmp_path), digest=digest)
+        command = [sys.executable, "-c", code]
+        done = subprocess.run(command, capture_output=True, text=True, env=env, timeout=120)
+        assert (done.returncode, done.stdout) == (0, "42\n"), done.stderr
+    assert sorted(p.name for p in (tmp_path / "cache").rglob("*.nbi")) == [
+        "tiny.twice_abc-1.py311.nbi",
+        "tiny.twice_def-1.py311.nbi",
+    ]

@@ -8,9 +8,9 @@ the compiled module's function, behind a check of its arguments' types, since th
 compiled code trusts them; the learners' kernels, the largest, then never compile in a
 process, which would take minutes on a fresh install. The other kernels are compiled by
 numba just in time, with the machine code cached on disk; a kernel compiled just in
-time that calls an exported one compiles the exported one's Python function into its
-code (a numba ``overload`` of the checked function). Without the build, every kernel
-compiles just in time.
+time that calls an exported one calls the exported one's Python function compiled just
+in time (a numba ``overload`` of the checked function), cached on disk once for all its
+callers. Without the build, every kernel compiles just in time.
 
 An agent node asks for more with :func:`load_ahead_of_time`: the kernels other than the
 exported ones stay plain Python, since only compiled code calls them on the hot path, so
@@ -147,11 +147,21 @@ def kernel(fn: Callable | None = None, *, inline: bool = False, export: Signatur
             from numba.extending import overload
 
             call = _checked(getattr(_exports[0], name.replace(".", "_")), name, export)
-            overload(call, strict=False)(lambda *args: fn)  # what compiled code calls for it
+            keyed = keyed_by_sources(fn)  # what compiled code calls for it, compiled once on disk
+            overload(call, strict=False, jit_options={"cache": True})(lambda *args: keyed)
             return call
     from numba import njit
 
     return njit(cache=True, inline="always" if inline else "never")(fn)
+
+
+def keyed_by_sources(fn: Callable) -> Callable:
+    """A copy of ``fn`` whose entries in numba's disk cache are named by the digest of the
+    package's sources: numba keys them by the function's own file alone, so an entry
+    would outlive an edit of a kernel it calls in another file."""
+    copy = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__, fn.__closure__)
+    copy.__qualname__ = f"{fn.__qualname__}_{source_digest():x}"
+    return copy
 
 
 @functools.cache
