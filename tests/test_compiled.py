@@ -18,7 +18,9 @@ from conftest import SMALL, loopback_results
 from moomdp.app.cli import config_from_args, parser
 from moomdp.app.launch import run_processes
 from moomdp.core import compiled
+from moomdp.core.config import RunConfig
 from moomdp.learners.agent import Entries
+from moomdp.runtime.fused import FusedRun
 
 
 def compiler_found() -> bool:
@@ -199,3 +201,13 @@ def test_a_kernel_keyed_by_the_sources_is_cached_anew_for_other_sources(tmp_path
         "tiny.twice_abc-1.py311.nbi",
         "tiny.twice_def-1.py311.nbi",
     ]
+
+
+def test_a_fused_run_caches_the_learners_kernel_under_the_sources_digest():
+    """The fused loop's ``learn_entries`` goes to the disk cache once, named by the digest,
+    for every later loop of another learner or domain to load rather than compile."""
+    built_kernels()
+    FusedRun(RunConfig(trials=1, episodes=1, eval_every=1)).run()
+    root = os.environ.get("NUMBA_CACHE_DIR") or Path(compiled.__file__).parents[1] / "learners"
+    entry = f"agent.learn_entries_{compiled.source_digest():x}-*.nbi"
+    assert list(Path(root).rglob(entry)), f"no {entry} under {root}"
